@@ -1,0 +1,60 @@
+"""Command line: ``python -m driftlib {twin,reproduce} ...``."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _twin(args) -> int:
+    from .twin import SCENARIOS, simulate_study, with_experiments
+
+    config = SCENARIOS[args.scenario]
+    if args.experiments is not None:
+        config = with_experiments(config, args.experiments)
+    meta, _, _ = simulate_study(config, seed=args.seed, out=args.out, name=f"twin-{args.scenario}")
+    print(f"wrote {len(meta.experiments)} experiments to {args.out} (base: {meta.base})")
+    return 0
+
+
+def _reproduce(args) -> int:
+    import papermill as pm
+
+    from .reproduce import ReproduceConfig, reproduce
+
+    config = ReproduceConfig(seed=args.seed, smoke=args.smoke, trials=args.trials,
+                             out_dir=args.out, only=tuple(args.only or ()),
+                             **({"data_dir": args.data} if args.data else {}))
+    try:
+        reproduce(config)
+    except pm.PapermillExecutionError:
+        return 1
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m driftlib", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    twin = sub.add_parser("twin", help="simulate a study with the digital twin")
+    twin.add_argument("--out", type=Path, required=True, help="study folder to write")
+    twin.add_argument("--seed", type=int, default=0)
+    twin.add_argument("--experiments", type=int, default=None, help="number of experiments")
+    twin.add_argument("--scenario", default="paper", choices=["paper", "small"])
+    twin.set_defaults(func=_twin)
+
+    rep = sub.add_parser("reproduce", help="run the numbered notebooks headless")
+    rep.add_argument("--data", type=Path, default=None, help="study folder (default: data/default)")
+    rep.add_argument("--out", type=Path, default=None, help="report folder (default: reports/<time>)")
+    rep.add_argument("--seed", type=int, default=0)
+    rep.add_argument("--trials", type=int, default=5)
+    rep.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
+    rep.add_argument("--only", nargs="*", help="notebook prefixes to run, e.g. 02 03")
+    rep.set_defaults(func=_reproduce)
+
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

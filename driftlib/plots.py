@@ -1,0 +1,76 @@
+"""Figures of the study and of the hysteresis analysis (the paper's Figs. 2 and 3).
+
+Every function draws onto a new figure, saves it when ``path`` is given
+(PNG, parent folders created) and returns the figure, so a notebook shows
+it and the run keeps it as a file.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pandas as pd
+
+__all__ = ["save", "plot_voltage", "plot_signal_distribution", "plot_loop_areas", "plot_loops"]
+
+
+def save(fig, path: str | Path | None):
+    """Save ``fig`` as ``path`` (creating folders) and return it."""
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+    return fig
+
+
+def plot_voltage(recordings: dict[str, pd.DataFrame], path=None):
+    """Sensor voltage against sample index, all experiments overlaid."""
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for exp_id, df in recordings.items():
+        ax.plot(df["voltage_v"].to_numpy(), lw=0.8, label=f"exp {exp_id}")
+    ax.set(xlabel="sample", ylabel="sensor voltage (V)")
+    ax.legend(ncol=3, fontsize=7)
+    return save(fig, path)
+
+
+def plot_signal_distribution(recordings: dict[str, pd.DataFrame], path=None, base: str | None = None):
+    """Violin plot of the sensor voltage per experiment (the paper's Fig. 2)."""
+    ids = list(recordings)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    parts = ax.violinplot([recordings[e]["voltage_v"].to_numpy() for e in ids],
+                          showmedians=True, showextrema=True)
+    for body, exp_id in zip(parts["bodies"], ids):
+        body.set_alpha(0.6 if exp_id != base else 0.9)
+    ax.set_xticks(range(1, len(ids) + 1), [f"{e}{' (base)' if e == base else ''}" for e in ids])
+    ax.set(xlabel="experiment", ylabel="sensor voltage (V)",
+           title="Distribution of the sensor signal per experiment")
+    return save(fig, path)
+
+
+def plot_loop_areas(table: pd.DataFrame, path=None):
+    """Bar chart of the loop area per experiment, the base highlighted (the paper's Fig. 3)."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    colors = ["tab:red" if b else "tab:gray" for b in table["is_base"]]
+    ax.bar(table["experiment"].astype(str), table["loop_area_v_deg"], color=colors)
+    ax.set(xlabel="experiment", ylabel="loop area ∫V dθ (V·deg)",
+           title="Hysteresis area per experiment (red: base)")
+    return save(fig, path)
+
+
+def plot_loops(recordings: dict[str, pd.DataFrame], path=None, ncols: int = 5):
+    """Angle against voltage per experiment: the hysteresis loops."""
+    ids = list(recordings)
+    nrows = -(-len(ids) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 2.8 * nrows), squeeze=False)
+    for ax, exp_id in zip(axes.flat, ids):
+        df = recordings[exp_id]
+        ax.plot(df["voltage_v"], df["angle_deg"], lw=0.7, color="slategray")
+        ax.set_title(f"experiment {exp_id}", fontsize=9)
+    for ax in axes.flat[len(ids):]:
+        ax.axis("off")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("bending angle (deg)")
+    for ax in axes[-1, :]:
+        ax.set_xlabel("sensor voltage (V)")
+    fig.tight_layout()
+    return save(fig, path)

@@ -1,0 +1,102 @@
+"""Run the numbered notebooks headless, in order, into one report folder.
+
+``python -m driftlib reproduce`` executes ``notebooks/NN_*.ipynb`` with
+papermill, passing the same parameters to each (data folder, output
+folder, seed, smoke flag, trials). The report folder holds::
+
+    notebooks/   the executed notebooks
+    figures/     every figure, as PNG
+    tables/      every table, as CSV (and Markdown / LaTeX where useful)
+    summary.md   links to all of the above, and the run's status
+
+The summary says ``unfinished`` while the run goes on and keeps saying so
+if it is killed; a failing notebook stops the run with that cell's error.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["ReproduceConfig", "notebooks", "reproduce", "ROOT"]
+
+ROOT = Path(__file__).resolve().parent.parent
+NOTEBOOKS = ROOT / "notebooks"
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    """What to run on, and how hard.
+
+    data_dir : study folder (default: the embedded twin study).
+    out_dir : report folder (default: ``reports/<timestamp>``).
+    seed : the one seed every notebook derives its randomness from.
+    smoke : tiny epoch counts and short recordings, for tests.
+    trials : independent trials of every method (the paper uses 5).
+    only : notebook name prefixes to run (all when empty).
+    """
+
+    data_dir: Path = ROOT / "data" / "default"
+    out_dir: Path | None = None
+    seed: int = 0
+    smoke: bool = False
+    trials: int = 5
+    only: tuple = ()
+
+
+def notebooks(folder: Path = NOTEBOOKS) -> list[Path]:
+    """The numbered notebooks (``NN_name.ipynb``) in run order."""
+    return sorted(p for p in folder.glob("[0-9][0-9]_*.ipynb"))
+
+
+def _write_summary(out: Path, status: str, done: list[tuple[str, float]], error: str = "") -> None:
+    lines = ["# driftlib report", "", f"status: **{status}**", ""]
+    if error:
+        lines += ["```", error, "```", ""]
+    lines += ["## Notebooks", ""]
+    lines += [f"- [{name}](notebooks/{name}) ({seconds:.0f} s)" for name, seconds in done]
+    for folder, pattern in (("figures", "*.png"), ("tables", "*")):
+        files = sorted((out / folder).glob(pattern)) if (out / folder).is_dir() else []
+        if files:
+            lines += ["", f"## {folder.capitalize()}", ""]
+            lines += [f"- [{p.name}]({folder}/{p.name})" for p in files]
+    (out / "summary.md").write_text("\n".join(lines) + "\n")
+
+
+def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
+    """Execute every numbered notebook; return the report folder.
+
+    Raises ``papermill.PapermillExecutionError`` (after recording it in
+    ``summary.md``) when a notebook fails.
+    """
+    import papermill as pm
+
+    out = Path(config.out_dir or ROOT / "reports" / time.strftime("%Y%m%d-%H%M%S")).resolve()
+    for sub in ("notebooks", "figures", "tables"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    params = {"DATA_DIR": str(Path(config.data_dir).resolve()), "OUT_DIR": str(out),
+              "SEED": config.seed, "SMOKE": config.smoke, "TRIALS": config.trials}
+    todo = [nb for nb in notebooks() if not config.only or nb.name.startswith(tuple(config.only))]
+    # The kernel imports driftlib from this checkout, whatever its working folder.
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    done: list[tuple[str, float]] = []
+    _write_summary(out, "unfinished", done)
+    for i, nb in enumerate(todo, start=1):
+        print(f"[{i}/{len(todo)}] {nb.name} ...", flush=True)
+        start = time.time()
+        try:
+            pm.execute_notebook(str(nb), str(out / "notebooks" / nb.name), parameters=params,
+                                cwd=str(NOTEBOOKS), kernel_name="python3", progress_bar=False)
+        except pm.PapermillExecutionError as err:
+            message = f"{nb.name}, cell {err.exec_count}: {err.ename}: {err.evalue}"
+            _write_summary(out, "failed", done, message)
+            print(f"FAILED {message}", file=sys.stderr, flush=True)
+            raise
+        done.append((nb.name, time.time() - start))
+        print(f"[{i}/{len(todo)}] {nb.name} done in {done[-1][1]:.1f} s", flush=True)
+        _write_summary(out, "unfinished", done)
+    _write_summary(out, "complete", done)
+    print(f"report: {out / 'summary.md'}", flush=True)
+    return out

@@ -1,0 +1,284 @@
+"""The study format: experiments on disk, loaded as tidy pandas objects.
+
+One *experiment* is a headerless, comma-separated text file with seven
+columns, in the order the authors of the paper recorded them (see
+``COLUMNS``). A *study* is a folder::
+
+    study.json          order of experiments, base, sample rate, units, source
+    train/<id>.txt      one training recording per experiment
+    test/<id>.txt       one test recording per experiment (same ids)
+
+Every reader error is a :class:`StudyFormatError` naming the file, the line
+and the column (1-based, as an editor shows them) and what was expected.
+
+Example
+-------
+>>> import tempfile, numpy as np, pandas as pd
+>>> frame = pd.DataFrame({c: np.arange(3.0) + 1 for c in COLUMNS})
+>>> path = tempfile.mkdtemp() + "/0.txt"
+>>> write_experiment(frame, path)
+>>> read_experiment(path, min_samples=2).equals(frame)
+True
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "COLUMNS", "AUTHOR_COLUMNS", "UNITS", "StudyFormatError", "StudyMeta", "Study",
+    "read_experiment", "write_experiment", "load_study", "write_study",
+]
+
+#: Our column names (with units) for the authors' seven columns, in file order.
+COLUMNS = (
+    "time_s",                 # idx: seconds since the start of the recording
+    "pressure_bar",           # measured chamber pressure
+    "integrated_voltage_vs",  # running integral of the sensor voltage
+    "voltage_v",              # piezo voltage after the voltage follower (model input)
+    "angle_deg",              # tip bending angle from the camera (model target)
+    "angle_extra_deg",        # second, slower angle estimate
+    "pressure_extra_bar",     # commanded pressure ramp
+)
+#: The authors' names of the same columns (for reference and for users' files).
+AUTHOR_COLUMNS = (
+    "idx", "pressure", "sensor_integrated_voltage", "sensor_real_voltage",
+    "bending_angle", "angle_extra", "pressure_extra",
+)
+UNITS = {"time_s": "s", "pressure_bar": "bar", "integrated_voltage_vs": "V*s",
+         "voltage_v": "V", "angle_deg": "deg", "angle_extra_deg": "deg",
+         "pressure_extra_bar": "bar"}
+
+DEFAULT_MIN_SAMPLES = 200  # one pulse cycle: the replay buffer and drift gate need this much
+
+
+class StudyFormatError(ValueError):
+    """A study folder or experiment file that does not follow the format.
+
+    ``path``, ``line`` and ``column`` locate the problem (``None`` where they
+    do not apply); the message says what was expected and what was found.
+    """
+
+    def __init__(self, message: str, path: str | Path | None = None,
+                 line: int | None = None, column: int | None = None):
+        self.path, self.line, self.column = path, line, column
+        where = str(path) if path is not None else "<study>"
+        if line is not None:
+            where += f", line {line}"
+        if column is not None:
+            where += f", column {column} ({COLUMNS[column - 1]})" if column <= len(COLUMNS) \
+                else f", column {column}"
+        super().__init__(f"{where}: {message}")
+
+
+@dataclass
+class StudyMeta:
+    """The contents of ``study.json``.
+
+    Attributes
+    ----------
+    experiments : ids of the experiments in acquisition order (file stems).
+    base : id of the base experiment (least hysteretic), or ``None`` when it
+        is to be found by :func:`driftlib.hysteresis.select_base`.
+    sample_rate_hz : nominal sample rate of the recordings.
+    source : ``"recorded"`` (a real rig) or ``"simulated"`` (the twin).
+    units : unit of every column.
+    twin : for simulated studies, every twin parameter and the seed.
+    """
+
+    experiments: list[str]
+    base: str | None = None
+    sample_rate_hz: float = 30.0
+    source: str = "recorded"
+    name: str = "study"
+    units: dict = field(default_factory=lambda: dict(UNITS))
+    twin: dict | None = None
+    notes: str = ""
+
+    def task_order(self) -> list[str]:
+        """Experiment ids with the base first (task 0), the rest in acquisition order."""
+        if self.base is None:
+            return list(self.experiments)
+        return [self.base] + [e for e in self.experiments if e != self.base]
+
+
+@dataclass
+class Study:
+    """A loaded study: metadata and one DataFrame per experiment and split."""
+
+    meta: StudyMeta
+    train: dict[str, pd.DataFrame]
+    test: dict[str, pd.DataFrame]
+    path: Path | None = None
+
+    def frame(self) -> pd.DataFrame:
+        """All recordings as one tidy frame with ``experiment`` and ``split`` columns."""
+        parts = []
+        for split, recs in (("train", self.train), ("test", self.test)):
+            for exp_id, df in recs.items():
+                parts.append(df.assign(experiment=exp_id, split=split,
+                                       sample=np.arange(len(df))))
+        return pd.concat(parts, ignore_index=True)
+
+    def tasks(self) -> list[str]:
+        """Experiment ids in task order (base first)."""
+        return self.meta.task_order()
+
+
+def read_experiment(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES) -> pd.DataFrame:
+    """Read one headerless 7-column experiment file into a DataFrame.
+
+    Every row must have seven finite numbers and the time column must
+    increase strictly. The first problem found raises
+    :class:`StudyFormatError` with file, line and column.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise StudyFormatError("experiment file is missing", path)
+    text = path.read_text()
+    lines = text.splitlines()
+    if not any(line.strip() for line in lines):
+        raise StudyFormatError("file is empty; expected rows of 7 comma-separated numbers", path)
+    rows = []
+    previous_time = -math.inf
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            if number == len(lines):
+                continue  # a trailing blank line is harmless
+            raise StudyFormatError("blank line; expected 7 comma-separated numbers", path, number)
+        cells = line.split(",")
+        if len(cells) != len(COLUMNS):
+            raise StudyFormatError(
+                f"expected {len(COLUMNS)} comma-separated columns, found {len(cells)}", path, number)
+        values = []
+        for col, cell in enumerate(cells, start=1):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise StudyFormatError(f"expected a number, found {cell.strip()!r}",
+                                       path, number, col) from None
+            if not math.isfinite(value):
+                raise StudyFormatError(f"expected a finite number, found {cell.strip()!r}",
+                                       path, number, col)
+            values.append(value)
+        if values[0] <= previous_time:
+            raise StudyFormatError(
+                f"time must increase strictly: {values[0]!r} s follows {previous_time!r} s",
+                path, number, 1)
+        previous_time = values[0]
+        rows.append(values)
+    if len(rows) < min_samples:
+        raise StudyFormatError(f"too few samples: {len(rows)} rows, expected at least "
+                               f"{min_samples}", path)
+    return pd.DataFrame(np.array(rows, dtype=float), columns=list(COLUMNS))
+
+
+def write_experiment(frame: pd.DataFrame, path: str | Path) -> None:
+    """Write one experiment in the headerless 7-column format.
+
+    Values are written as Python's shortest round-trip representation, so
+    reading the file back gives identical floats.
+    """
+    missing = [c for c in COLUMNS if c not in frame.columns]
+    if missing:
+        raise ValueError(f"frame lacks the columns {missing}; expected {list(COLUMNS)}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    values = frame[list(COLUMNS)].to_numpy(dtype=float).tolist()
+    with path.open("w") as fh:
+        for row in values:
+            fh.write(",".join(repr(v) for v in row) + "\n")
+
+
+def _experiment_ids(folder: Path) -> list[str]:
+    return sorted((p.stem for p in folder.glob("*.txt")), key=_natural_key)
+
+
+def _natural_key(name: str):
+    return (0, int(name), "") if name.isdigit() else (1, 0, name)
+
+
+def _read_meta(root: Path) -> StudyMeta:
+    meta_path = root / "study.json"
+    train_ids = _experiment_ids(root / "train")
+    if not meta_path.is_file():
+        # A folder of recordings without metadata is still a study: ids from file names.
+        return StudyMeta(experiments=train_ids)
+    try:
+        raw = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as err:
+        raise StudyFormatError(f"invalid JSON: {err.msg}", meta_path, err.lineno, err.colno) from None
+    if not isinstance(raw, dict) or "experiments" not in raw:
+        raise StudyFormatError('expected an object with an "experiments" list', meta_path)
+    known = set(StudyMeta.__dataclass_fields__)
+    unknown = set(raw) - known
+    if unknown:
+        raise StudyFormatError(f"unknown keys {sorted(unknown)}; expected some of {sorted(known)}",
+                               meta_path)
+    meta = StudyMeta(**raw)
+    meta.experiments = [str(e) for e in meta.experiments]
+    if meta.base is not None:
+        meta.base = str(meta.base)
+        if meta.base not in meta.experiments:
+            raise StudyFormatError(f"base {meta.base!r} is not one of the experiments "
+                                   f"{meta.experiments}", meta_path)
+    return meta
+
+
+def load_study(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES) -> Study:
+    """Load a study folder (``train/``, ``test/``, optional ``study.json``).
+
+    Example
+    -------
+    >>> from driftlib.twin import TwinConfig, simulate_study
+    >>> import tempfile
+    >>> folder = tempfile.mkdtemp()
+    >>> _ = simulate_study(TwinConfig(n_experiments=2, n_samples=300), seed=1, out=folder)
+    >>> study = load_study(folder)
+    >>> len(study.train), study.train["0"].shape
+    (2, (300, 7))
+    """
+    root = Path(path)
+    if not root.is_dir():
+        raise StudyFormatError("study folder is missing", root)
+    for split in ("train", "test"):
+        if not (root / split).is_dir():
+            raise StudyFormatError(f"expected a {split}/ folder with one <id>.txt per experiment",
+                                   root / split)
+    meta = _read_meta(root)
+    train_ids, test_ids = _experiment_ids(root / "train"), _experiment_ids(root / "test")
+    if set(train_ids) != set(test_ids):
+        raise StudyFormatError(
+            f"train and test list different experiments: only in train {sorted(set(train_ids) - set(test_ids))}, "
+            f"only in test {sorted(set(test_ids) - set(train_ids))}", root)
+    for exp_id in meta.experiments:
+        for split in ("train", "test"):
+            if not (root / split / f"{exp_id}.txt").is_file():
+                raise StudyFormatError(f"experiment {exp_id!r} listed in study.json has no file",
+                                       root / split / f"{exp_id}.txt")
+    extra = set(train_ids) - set(meta.experiments)
+    if extra:
+        raise StudyFormatError(f"files {sorted(extra)} are not listed in study.json's experiments",
+                               root / "study.json")
+    if len(meta.experiments) < 2:
+        raise StudyFormatError(f"a study needs at least 2 experiments, found {len(meta.experiments)}",
+                               root)
+    train = {e: read_experiment(root / "train" / f"{e}.txt", min_samples) for e in meta.experiments}
+    test = {e: read_experiment(root / "test" / f"{e}.txt", min_samples) for e in meta.experiments}
+    return Study(meta=meta, train=train, test=test, path=root)
+
+
+def write_study(out: str | Path, meta: StudyMeta, train: dict[str, pd.DataFrame],
+                test: dict[str, pd.DataFrame]) -> Path:
+    """Write a study folder; the inverse of :func:`load_study`."""
+    root = Path(out)
+    for split, recs in (("train", train), ("test", test)):
+        for exp_id in meta.experiments:
+            write_experiment(recs[exp_id], root / split / f"{exp_id}.txt")
+    (root / "study.json").write_text(json.dumps(asdict(meta), indent=2, sort_keys=True) + "\n")
+    return root

@@ -1,0 +1,345 @@
+"""The digital twin: a physical simulator of the sensorised finger rig.
+
+No finger is attached to the machines this project runs on and the
+authors' recordings are not public, so the default study is simulated.
+Each stage is a small, documented physical model:
+
+1. **Pressure programme** - inflation pulses whose peak heights follow a
+   staircase (rising, falling, paired or irregular), one every 4.6-6.8 s.
+2. **Actuator** - a saturating pressure-to-bending map,
+   ``theta_eq = theta_sat * tanh(p / p_sat)``. The wire sits on the
+   strain-limiting layer and sees this bending at once; the tip follows it
+   through a first-order viscoelastic lag and a rate-independent material
+   hysteresis (a Prandtl-Ishlinskii sum of play operators).
+3. **Piezo wire + voltage follower** - the wire's charge is proportional to
+   its strain (which saturates as the wire slips in its channel); the
+   follower sees it through the element's capacitance and the finite input
+   resistance, a leaky integrator of the strain rate::
+
+       dV/dt = S * d(eps)/dt - V / tau_leak
+
+   The silicone holding the wire is viscoelastic, so the wire's strain
+   runs ahead of the bending while loading and dips below zero after a fast
+   release (a standard-linear-solid retardation). Both make the voltage lead
+   the angle: it undershoots after each release and the angle-voltage loops
+   run counter-clockwise. (A leak time constant of a few seconds alone would
+   also undershoot, but would pull the baseline far below zero within one
+   53 s recording, which the real recordings do not show.)
+4. **Electronics** - op-amp offset, bias-current drift (a linear ramp),
+   a slow random walk, white noise and a 12-bit ADC over 3.3 V.
+5. **Camera** - two tip markers with pixel noise, the angle by Eq. 1
+   against the nominal rest vector, so a shifted rest pose reads as a
+   resting-angle offset.
+6. **Restart** - every experiment redraws offset, sensitivity, leakage
+   time constant, hysteresis width, drift rate and rest-angle offset from
+   the ranges in :class:`RestartRanges`.
+
+Example
+-------
+>>> rec = simulate_recording(draw_restart(TwinConfig(), 0), TwinConfig(), rng_seed=0)
+>>> list(rec.columns)[:4]
+['time_s', 'pressure_bar', 'integrated_voltage_vs', 'voltage_v']
+>>> len(rec)
+1600
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .geometry import marker_positions_px, tip_angle_deg
+from .study import COLUMNS, StudyMeta, write_study
+
+__all__ = ["ProgrammeConfig", "ActuatorConfig", "PiezoConfig", "ElectronicsConfig",
+           "CameraConfig", "RestartRanges", "TwinConfig", "Restart", "draw_restart",
+           "pressure_programme", "simulate_recording", "simulate_study", "SCENARIOS"]
+
+
+@dataclass(frozen=True)
+class ProgrammeConfig:
+    """Inflation pulses with staircase peak heights (what the operator programmed)."""
+
+    pulse_period_s: tuple = (4.6, 6.8)     # one pulse every ~140-200 samples at 30 Hz
+    rise_fraction: float = 0.45            # part of a period spent inflating
+    fall_fraction: float = 0.35            # part spent deflating; the rest is at 0 bar
+    peak_min_deg: tuple = (8.0, 12.0)      # lowest step of a staircase
+    peak_max_deg: tuple = (50.0, 112.0)    # highest step aimed at (the paper shows 47-111 deg)
+    steps: tuple = (4, 6)                  # staircase levels before it repeats
+    patterns: tuple = ("rising", "falling", "paired", "irregular")
+
+
+@dataclass(frozen=True)
+class ActuatorConfig:
+    """Pneunet bending actuator (DragonSkin 30A, PET strain-limiting layer)."""
+
+    saturation_angle_deg: float = 150.0    # bending the chambers approach at high pressure
+    saturation_pressure_bar: float = 0.9   # pressure scale of the tanh map
+    viscoelastic_lag_s: float = 0.20       # tip relaxation time behind the wire's strain
+    hysteresis_operators: int = 8          # play operators in the Prandtl-Ishlinskii sum
+
+
+@dataclass(frozen=True)
+class PiezoConfig:
+    """Piezo wire (Piezola) behind a voltage follower."""
+
+    strain_saturation_deg: float = 50.0    # bending at which the wire's strain response flattens
+    silicone_coupling: float = 0.28        # how far the wire's strain overshoots the bending rate
+    silicone_retardation_s: float = 0.8    # retardation time of the silicone around the wire
+
+
+@dataclass(frozen=True)
+class ElectronicsConfig:
+    """Op-amp and Arduino Due ADC."""
+
+    adc_bits: int = 12
+    adc_reference_v: float = 3.3
+    noise_v: float = 0.0012                # white noise at the ADC input (rms)
+    random_walk_v_per_sqrt_s: float = 0.0006
+    pressure_noise_bar: float = 0.002
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Camera tracking two tip markers."""
+
+    pixel_noise_px: float = 0.25           # centroid noise per marker and axis (rms)
+    finger_length_px: float = 160.0
+    marker_separation_px: float = 40.0
+    slow_estimate_every: int = 10          # the auxiliary angle channel updates every N frames
+
+
+@dataclass(frozen=True)
+class RestartRanges:
+    """Uniform ranges from which each restart of the rig draws its state."""
+
+    offset_v: tuple = (-0.008, 0.008)              # op-amp offset after power-up
+    sensitivity_v_per_deg: tuple = (0.0085, 0.0115)  # piezo charge / capacitance, per deg
+    leak_time_constant_s: tuple = (120.0, 400.0)    # R_in * C of the follower input
+    hysteresis_width_deg: tuple = (2.0, 5.5)       # largest play width of the tip
+    drift_rate_v_per_s: tuple = (-1.2e-4, 1.2e-4)  # bias-current drift
+    rest_offset_deg: tuple = (0.0, 2.5)            # resting-pose shift, most restarts
+    shifted_rest_offset_deg: tuple = (5.0, 8.0)    # ... and for a restart that seats it badly
+    shifted_rest_probability: float = 0.2
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    """Everything the twin needs; the defaults are the named ``paper`` scenario."""
+
+    n_experiments: int = 9
+    n_samples: int = 1600
+    sample_rate_hz: float = 30.0
+    timing_jitter_s: float = 0.0015        # rms deviation of the sample clock
+    programme: ProgrammeConfig = field(default_factory=ProgrammeConfig)
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    piezo: PiezoConfig = field(default_factory=PiezoConfig)
+    electronics: ElectronicsConfig = field(default_factory=ElectronicsConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    restart: RestartRanges = field(default_factory=RestartRanges)
+
+
+SCENARIOS = {
+    "paper": TwinConfig(),                                   # 9 experiments x 1600 samples
+    "small": TwinConfig(n_experiments=3, n_samples=400),     # for quick tests and demos
+}
+
+
+@dataclass(frozen=True)
+class Restart:
+    """The state of the rig after one restart (one experiment)."""
+
+    offset_v: float
+    sensitivity_v_per_deg: float
+    leak_time_constant_s: float
+    hysteresis_width_deg: float
+    drift_rate_v_per_s: float
+    rest_offset_deg: float
+
+
+def _uniform(rng, bounds):
+    return float(rng.uniform(*bounds))
+
+
+def draw_restart(config: TwinConfig, seed) -> Restart:
+    """Draw the rig's state after a restart from ``config.restart``."""
+    rng = np.random.default_rng(seed)
+    r = config.restart
+    shifted = rng.random() < r.shifted_rest_probability
+    return Restart(
+        offset_v=_uniform(rng, r.offset_v),
+        sensitivity_v_per_deg=_uniform(rng, r.sensitivity_v_per_deg),
+        leak_time_constant_s=_uniform(rng, r.leak_time_constant_s),
+        hysteresis_width_deg=_uniform(rng, r.hysteresis_width_deg),
+        drift_rate_v_per_s=_uniform(rng, r.drift_rate_v_per_s),
+        rest_offset_deg=_uniform(rng, r.shifted_rest_offset_deg if shifted else r.rest_offset_deg),
+    )
+
+
+def _staircase(rng, cfg: ProgrammeConfig, n_pulses: int) -> np.ndarray:
+    """Peak angles (deg) of the pulses of one recording."""
+    low, high = _uniform(rng, cfg.peak_min_deg), _uniform(rng, cfg.peak_max_deg)
+    steps = int(rng.integers(cfg.steps[0], cfg.steps[1] + 1))
+    pattern = cfg.patterns[int(rng.integers(len(cfg.patterns)))]
+    if pattern == "paired":
+        steps = max(2, min(steps, n_pulses // 2))  # every level is visited twice in one recording
+    # Steps grow slightly faster than linearly, as in the authors' programmes (9, 20, 32, 45, 61, 79).
+    levels = low + (high - low) * (np.arange(steps) / (steps - 1)) ** 1.2
+    if pattern == "rising":
+        seq = np.tile(levels, n_pulses // steps + 1)
+    elif pattern == "falling":
+        seq = np.tile(levels[::-1], n_pulses // steps + 1)
+    elif pattern == "paired":
+        seq = np.tile(np.repeat(levels[::-1], 2), n_pulses // (2 * steps) + 1)
+    else:
+        seq = rng.permutation(np.tile(levels, n_pulses // steps + 1)[:n_pulses])
+    return seq[:n_pulses]
+
+
+def pressure_programme(config: TwinConfig, rng) -> tuple[np.ndarray, np.ndarray]:
+    """Commanded pressure (bar) on the nominal sample grid, and the pulses' peak angles."""
+    cfg, act = config.programme, config.actuator
+    dt = 1.0 / config.sample_rate_hz
+    period_s = _uniform(rng, cfg.pulse_period_s)
+    n_pulses = int(np.ceil(config.n_samples * dt / period_s))
+    peaks_deg = _staircase(rng, cfg, n_pulses)
+    # Invert the actuator's tanh map so a pulse aims at its staircase angle.
+    peaks_bar = act.saturation_pressure_bar * np.arctanh(peaks_deg / act.saturation_angle_deg)
+    t = np.arange(config.n_samples) * dt
+    phase = (t / period_s) % 1.0
+    cycle = np.minimum((t / period_s).astype(int), n_pulses - 1)
+    rise, fall = cfg.rise_fraction, cfg.fall_fraction
+    # Raised-cosine ramps: a valve opening and closing smoothly.
+    shape = np.where(phase < rise, 0.5 - 0.5 * np.cos(np.pi * phase / rise),
+                     np.where(phase < rise + fall,
+                              0.5 + 0.5 * np.cos(np.pi * (phase - rise) / fall), 0.0))
+    return peaks_bar[cycle] * shape, peaks_deg
+
+
+def _first_order_lag(x: np.ndarray, tau_s: float, dt_s: float) -> np.ndarray:
+    alpha = 1.0 - np.exp(-dt_s / tau_s)
+    y = np.empty_like(x)
+    acc = x[0]
+    for i, xi in enumerate(x):
+        acc += alpha * (xi - acc)
+        y[i] = acc
+    return y
+
+
+def _prandtl_ishlinskii(x: np.ndarray, max_width: float, n_operators: int) -> np.ndarray:
+    """Mean of play operators with widths 0..max_width (rate-independent hysteresis).
+
+    Each operator starts as if just unloaded to ``x[0]``, so the record
+    begins in the cyclic steady state rather than with a virgin curve.
+    """
+    radii = np.linspace(0.0, max_width / 2.0, n_operators)
+    state = x[0] + radii
+    out = np.empty_like(x)
+    for i, xi in enumerate(x):
+        state = np.clip(state, xi - radii, xi + radii)
+        out[i] = state.mean()
+    return out
+
+
+def simulate_recording(restart: Restart, config: TwinConfig, rng_seed) -> pd.DataFrame:
+    """One recording (train or test) of a restarted rig, in the study's columns."""
+    rng = np.random.default_rng(rng_seed)
+    n, dt = config.n_samples, 1.0 / config.sample_rate_hz
+    act, ele, cam = config.actuator, config.electronics, config.camera
+
+    command_bar, _ = pressure_programme(config, rng)
+    # The regulator tracks the command with a short pneumatic lag.
+    pressure_bar = _first_order_lag(command_bar, 0.08, dt)
+    bending_deg = act.saturation_angle_deg * np.tanh(pressure_bar / act.saturation_pressure_bar)
+
+    # Tip: viscoelastic lag, then rate-independent hysteresis, then the rest pose.
+    tip_deg = _prandtl_ishlinskii(_first_order_lag(bending_deg, act.viscoelastic_lag_s, dt),
+                                  restart.hysteresis_width_deg, act.hysteresis_operators)
+    true_angle_deg = tip_deg + restart.rest_offset_deg
+
+    # Piezo: leaky integrator of the strain rate, discretised exactly for a
+    # strain that changes linearly within a sample interval.
+    pz = config.piezo
+    strain_deg = pz.strain_saturation_deg * np.tanh(bending_deg / pz.strain_saturation_deg)
+    # The wire is held by viscoelastic silicone: it is stretched ahead of the
+    # bending while loading and pushed into compression by a fast release,
+    # relaxing with the silicone's retardation time (the undershoot).
+    strain_deg = strain_deg + pz.silicone_coupling * (
+        strain_deg - _first_order_lag(strain_deg, pz.silicone_retardation_s, dt))
+    d_strain = np.diff(strain_deg, prepend=strain_deg[0])
+    tau = restart.leak_time_constant_s
+    decay = np.exp(-dt / tau)
+    gain = restart.sensitivity_v_per_deg * tau / dt * (1.0 - decay)
+    piezo_v = np.empty(n)
+    v = 0.0
+    for i in range(n):
+        v = v * decay + gain * d_strain[i]
+        piezo_v[i] = v
+
+    t_s = np.arange(n) * dt
+    walk_v = np.cumsum(rng.normal(0.0, ele.random_walk_v_per_sqrt_s * np.sqrt(dt), n))
+    analog_v = (piezo_v + restart.offset_v + restart.drift_rate_v_per_s * t_s + walk_v
+                + rng.normal(0.0, ele.noise_v, n))
+    # The follower is biased at mid-rail; the ADC reads 12 bits over 3.3 V and
+    # the recorded voltage is (counts - midscale) * LSB.
+    lsb_v = ele.adc_reference_v / 2 ** ele.adc_bits
+    mid = 2 ** (ele.adc_bits - 1)
+    counts = np.clip(np.round(analog_v / lsb_v) + mid, 0, 2 ** ele.adc_bits - 1)
+    voltage_v = (counts - mid) * lsb_v
+
+    a_px, b_px = marker_positions_px(true_angle_deg, finger_length_px=cam.finger_length_px,
+                                     marker_separation_px=cam.marker_separation_px)
+    a_px = a_px + rng.normal(0.0, cam.pixel_noise_px, a_px.shape)
+    b_px = b_px + rng.normal(0.0, cam.pixel_noise_px, b_px.shape)
+    angle_deg = tip_angle_deg(a_px, b_px, rest_vector_px=(0.0, 1.0))
+    slow_idx = (np.arange(n) // cam.slow_estimate_every) * cam.slow_estimate_every
+
+    time_s = t_s + 0.003 + np.abs(rng.normal(0.0, config.timing_jitter_s, n))
+    integrated = np.concatenate([[0.0], np.cumsum(0.5 * (voltage_v[1:] + voltage_v[:-1]) * np.diff(time_s))])
+    frame = pd.DataFrame({
+        "time_s": np.round(time_s, 6),
+        "pressure_bar": np.round(pressure_bar + rng.normal(0.0, ele.pressure_noise_bar, n), 5),
+        "integrated_voltage_vs": np.round(integrated, 6),
+        "voltage_v": np.round(voltage_v, 6),
+        "angle_deg": np.round(angle_deg, 6),
+        "angle_extra_deg": np.round(angle_deg[slow_idx], 6),
+        "pressure_extra_bar": np.round(command_bar, 6),
+    })
+    return frame[list(COLUMNS)]
+
+
+def simulate_study(config: TwinConfig = TwinConfig(), seed: int = 0, out: str | Path | None = None,
+                   name: str = "twin"):
+    """Simulate a whole study; write it to ``out`` when given.
+
+    Returns ``(meta, train, test)``. The base experiment is chosen by the
+    hysteresis analysis (lowest loop area on the training recordings), not
+    fixed in advance.
+    """
+    from .hysteresis import select_base
+
+    if config.n_experiments < 2:
+        raise ValueError(f"n_experiments must be at least 2, got {config.n_experiments}")
+    per_experiment = np.random.SeedSequence(seed).spawn(config.n_experiments)
+    ids = [str(i) for i in range(config.n_experiments)]
+    train, test, restarts = {}, {}, {}
+    for exp_id, seq in zip(ids, per_experiment):
+        restart_seed, train_seed, test_seed = seq.spawn(3)
+        restart = draw_restart(config, restart_seed)
+        restarts[exp_id] = asdict(restart)
+        train[exp_id] = simulate_recording(restart, config, train_seed)
+        test[exp_id] = simulate_recording(restart, config, test_seed)
+    meta = StudyMeta(experiments=ids, sample_rate_hz=config.sample_rate_hz, source="simulated",
+                     name=name, twin={"seed": seed, "config": asdict(config), "restarts": restarts},
+                     notes="Generated by `python -m driftlib twin`.")
+    meta.base = select_base(train)
+    if out is not None:
+        write_study(out, meta, train, test)
+    return meta, train, test
+
+
+def with_experiments(config: TwinConfig, n_experiments: int) -> TwinConfig:
+    """The same scenario with another number of experiments."""
+    return replace(config, n_experiments=n_experiments)

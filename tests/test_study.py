@@ -1,0 +1,124 @@
+import json
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from driftlib.study import COLUMNS, StudyFormatError, load_study, read_experiment, write_experiment
+
+
+def _frame(n=5):
+    rng = np.random.default_rng(0)
+    data = np.round(rng.normal(size=(n, len(COLUMNS))), 6)
+    data[:, 0] = np.arange(n) * 0.033 + 0.003
+    return pd.DataFrame(data, columns=list(COLUMNS))
+
+
+def _write_lines(tmp_path, lines, name="0.txt"):
+    path = tmp_path / name
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+GOOD = "0.003112,0.00146,0.000002,0.0024,1.995524,0.726853,0.000000"
+
+
+def test_round_trip_is_exact(tmp_path, small_study):
+    study = load_study(small_study)
+    for exp_id, frame in study.train.items():
+        write_experiment(frame, tmp_path / f"{exp_id}.txt")
+        again = read_experiment(tmp_path / f"{exp_id}.txt")
+        pd.testing.assert_frame_equal(frame, again, check_exact=True)
+    assert list(study.train["0"].columns) == list(COLUMNS)
+
+
+def test_reads_the_authors_rows(tmp_path):
+    path = _write_lines(tmp_path, [GOOD, "0.007195,0.00162,0.000020,0.0040,1.995524,0.726853,0.008696"])
+    frame = read_experiment(path, min_samples=2)
+    assert frame["voltage_v"].tolist() == [0.0024, 0.0040]
+    assert frame["angle_deg"].iloc[0] == 1.995524
+
+
+@pytest.mark.parametrize("lines, line, column, words", [
+    ([GOOD, "0.04,1,2,3,4,5"], 2, None, "expected 7 comma-separated columns, found 6"),
+    ([GOOD, "0.04,1,2,abc,4,5,6"], 2, 4, "expected a number, found 'abc'"),
+    ([GOOD, "0.04,1,2,nan,4,5,6"], 2, 4, "expected a finite number, found 'nan'"),
+    ([GOOD, "0.04,1,2,3,inf,5,6"], 2, 5, "expected a finite number, found 'inf'"),
+    ([GOOD, "0.003,1,2,3,4,5,6"], 2, 1, "time must increase strictly"),
+    ([GOOD, "", "0.05,1,2,3,4,5,6"], 2, None, "blank line"),
+])
+def test_bad_rows_name_file_line_and_column(tmp_path, lines, line, column, words):
+    path = _write_lines(tmp_path, lines)
+    with pytest.raises(StudyFormatError) as err:
+        read_experiment(path, min_samples=1)
+    assert err.value.line == line and err.value.column == column
+    assert str(path) in str(err.value) and words in str(err.value)
+    if column:
+        assert f"column {column} ({COLUMNS[column - 1]})" in str(err.value)
+
+
+def test_empty_file(tmp_path):
+    path = tmp_path / "0.txt"
+    path.write_text("")
+    with pytest.raises(StudyFormatError, match="file is empty"):
+        read_experiment(path)
+
+
+def test_too_few_samples(tmp_path):
+    path = _write_lines(tmp_path, [GOOD])
+    with pytest.raises(StudyFormatError, match="too few samples: 1 rows, expected at least 200"):
+        read_experiment(path)
+
+
+def test_missing_file_and_folder(tmp_path, small_study):
+    with pytest.raises(StudyFormatError, match="experiment file is missing"):
+        read_experiment(tmp_path / "nope.txt")
+    with pytest.raises(StudyFormatError, match="study folder is missing"):
+        load_study(tmp_path / "nope")
+    copy = shutil.copytree(small_study, tmp_path / "s")
+    shutil.rmtree(copy / "test")
+    with pytest.raises(StudyFormatError, match="expected a test/ folder"):
+        load_study(copy)
+
+
+def test_train_and_test_lists_differ(tmp_path, small_study):
+    copy = shutil.copytree(small_study, tmp_path / "s")
+    (copy / "test" / "2.txt").unlink()
+    with pytest.raises(StudyFormatError, match=r"only in train \['2'\]"):
+        load_study(copy)
+
+
+def test_study_json_lists_a_missing_experiment(tmp_path, small_study):
+    copy = shutil.copytree(small_study, tmp_path / "s")
+    meta = json.loads((copy / "study.json").read_text())
+    meta["experiments"].append("9")
+    (copy / "study.json").write_text(json.dumps(meta))
+    with pytest.raises(StudyFormatError, match="'9' listed in study.json has no file"):
+        load_study(copy)
+
+
+def test_bad_json_names_line_and_column(tmp_path, small_study):
+    copy = shutil.copytree(small_study, tmp_path / "s")
+    (copy / "study.json").write_text('{"experiments": [0, 1,\n oops]}')
+    with pytest.raises(StudyFormatError) as err:
+        load_study(copy)
+    assert err.value.line == 2 and "invalid JSON" in str(err.value)
+
+
+def test_any_number_and_length_of_experiments(tmp_path):
+    from driftlib.twin import TwinConfig, simulate_study
+
+    simulate_study(TwinConfig(n_experiments=2, n_samples=250), seed=3, out=tmp_path)
+    study = load_study(tmp_path)
+    assert study.meta.experiments == ["0", "1"] and len(study.test["1"]) == 250
+    assert study.tasks()[0] == study.meta.base
+    tidy = study.frame()
+    assert set(tidy["split"]) == {"train", "test"} and len(tidy) == 4 * 250
+
+
+def test_folder_without_study_json_is_still_a_study(tmp_path, small_study):
+    copy = shutil.copytree(small_study, tmp_path / "s")
+    (copy / "study.json").unlink()
+    study = load_study(copy)
+    assert study.meta.experiments == ["0", "1", "2"] and study.meta.base is None

@@ -1,0 +1,110 @@
+import filecmp
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from driftlib import twin
+from driftlib.hysteresis import cycle_areas_v_deg, loop_area_v_deg, split_cycles
+from tests.conftest import ROOT
+
+QUIET = replace(
+    twin.TwinConfig(),
+    electronics=replace(twin.ElectronicsConfig(), noise_v=0.0, random_walk_v_per_sqrt_s=0.0,
+                        pressure_noise_bar=0.0),
+    camera=replace(twin.CameraConfig(), pixel_noise_px=0.0),
+)
+STILL = twin.Restart(offset_v=0.0, sensitivity_v_per_deg=0.01, leak_time_constant_s=200.0,
+                     hysteresis_width_deg=4.0, drift_rate_v_per_s=0.0, rest_offset_deg=0.0)
+
+
+def _files(folder):
+    return sorted(p.relative_to(folder) for p in folder.rglob("*") if p.is_file())
+
+
+def test_cli_same_seed_same_bytes_other_seed_other_study(tmp_path):
+    for name, seed in (("a", 5), ("b", 5), ("c", 6)):
+        subprocess.run([sys.executable, "-m", "driftlib", "twin", "--out", str(tmp_path / name),
+                        "--seed", str(seed), "--experiments", "3"], check=True, cwd=ROOT)
+    files = _files(tmp_path / "a")
+    assert len(files) == 7  # study.json + 3 train + 3 test
+    match, mismatch, errors = filecmp.cmpfiles(tmp_path / "a", tmp_path / "b", files, shallow=False)
+    assert not mismatch and not errors
+    assert (tmp_path / "a" / "train" / "0.txt").read_bytes() != (tmp_path / "c" / "train" / "0.txt").read_bytes()
+
+
+def test_committed_default_study_regenerates_byte_for_byte(tmp_path):
+    committed = ROOT / "data" / "default"
+    subprocess.run([sys.executable, "-m", "driftlib", "twin", "--out", str(tmp_path), "--seed", "0"],
+                   check=True, cwd=ROOT)
+    files = _files(committed)
+    assert files == _files(tmp_path) and len(files) == 19
+    _, mismatch, errors = filecmp.cmpfiles(committed, tmp_path, files, shallow=False)
+    assert not mismatch and not errors, mismatch
+
+
+def test_rest_at_zero_pressure():
+    rec = twin.simulate_recording(STILL, QUIET, rng_seed=1)
+    at_rest = rec["pressure_extra_bar"].to_numpy() == 0.0
+    # At zero pressure the tip settles at its rest pose plus the play that the
+    # hysteresis leaves after unloading: the mean play radius, width / 4.
+    assert at_rest.sum() > 100
+    residual_deg = STILL.rest_offset_deg + STILL.hysteresis_width_deg / 4
+    settled = rec["angle_deg"].to_numpy()[at_rest]
+    assert settled.min() == pytest.approx(residual_deg, abs=0.05)
+    assert np.median(settled) < residual_deg + 1.0
+
+
+def test_undershoot_after_release():
+    rec = twin.simulate_recording(STILL, QUIET, rng_seed=2)
+    v, angle = rec["voltage_v"].to_numpy(), rec["angle_deg"].to_numpy()
+    cycles = split_cycles(angle)
+    assert len(cycles) >= 8
+    for start, stop in cycles[1:]:
+        peak = start + int(np.argmax(angle[start:stop]))
+        assert v[peak:stop].min() < -0.005, "voltage should dip below zero after each release"
+
+
+def test_loops_run_counter_clockwise():
+    rec = twin.simulate_recording(STILL, QUIET, rng_seed=3)
+    v, angle = rec["voltage_v"].to_numpy(), rec["angle_deg"].to_numpy()
+    assert loop_area_v_deg(v, angle) > 0
+    signed = [np.trapezoid(v[s:e], x=angle[s:e]) for s, e in split_cycles(angle)]
+    assert all(area > 0 for area in signed)
+    assert (cycle_areas_v_deg(v, angle) > 0).all()
+
+
+def test_more_hysteresis_gives_more_loop_area():
+    areas = [loop_area_v_deg(*twin.simulate_recording(replace(STILL, hysteresis_width_deg=w), QUIET,
+                                                      rng_seed=4)[["voltage_v", "angle_deg"]].T.to_numpy())
+             for w in (1.0, 4.0, 8.0)]
+    assert areas[0] < areas[1] < areas[2]
+
+
+def test_quantisation_step_is_one_adc_count():
+    meta, train, _ = twin.simulate_study(twin.SCENARIOS["small"], seed=1)
+    lsb = 3.3 / 4096
+    v = train["0"]["voltage_v"].to_numpy()
+    counts = v / lsb
+    assert np.allclose(counts, np.round(counts), atol=2e-3)  # written with 6 decimals
+    assert np.diff(np.unique(np.round(counts))).min() == 1
+
+
+def test_time_increases_and_sample_rate_is_about_30_hz():
+    _, train, _ = twin.simulate_study(twin.SCENARIOS["small"], seed=2)
+    dt = np.diff(train["1"]["time_s"].to_numpy())
+    assert (dt > 0).all() and 1 / np.median(dt) == pytest.approx(30.0, rel=0.02)
+
+
+def test_restarts_change_the_rig():
+    states = [twin.draw_restart(twin.TwinConfig(), s) for s in range(20)]
+    sens = np.array([s.sensitivity_v_per_deg for s in states])
+    lo, hi = twin.RestartRanges().sensitivity_v_per_deg
+    assert ((sens >= lo) & (sens <= hi)).all() and np.ptp(sens) > 0.3 * (hi - lo)
+
+
+def test_fewer_than_two_experiments_is_refused():
+    with pytest.raises(ValueError, match="at least 2"):
+        twin.simulate_study(twin.TwinConfig(n_experiments=1))

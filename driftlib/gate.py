@@ -1,0 +1,91 @@
+"""The drift gate: is the incoming signal one the model already knows?
+
+The paper compares the first cycle of the incoming training signal with
+every signal in the replay buffer by the 1-D Wasserstein distance between
+their value distributions (``scipy.stats.wasserstein_distance``, in the
+signal's unit). If any distance is at most the threshold the task is
+treated as known and training is skipped; otherwise adaptive training runs.
+The authors' threshold is 0.0005 V. For other sensors and units,
+:func:`calibrate_threshold` derives one from the data.
+
+Example
+-------
+>>> import numpy as np
+>>> gate = WassersteinGate(threshold=0.0005)
+>>> rng = np.random.default_rng(0)
+>>> base = rng.normal(0.1, 0.05, 200)
+>>> gate.update(base).drift_detected      # nothing buffered yet: new
+True
+>>> gate.remember(base)
+>>> gate.update(base + 0.0001).drift_detected
+False
+>>> gate.update(base + 0.02).drift_detected
+True
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import wasserstein_distance
+
+__all__ = ["WassersteinGate", "GateDecision", "calibrate_threshold"]
+
+
+@dataclass(frozen=True)
+class GateDecision:
+    """The outcome of one check: the distances to each buffered signal and the verdict."""
+
+    distances: tuple
+    threshold: float
+    drift_detected: bool
+
+
+@dataclass
+class WassersteinGate:
+    """Drift gate by 1-D Wasserstein distance (river-style: ``update`` then ``drift_detected``).
+
+    threshold : distances at or below it mean "already known" (signal units; V by default).
+    window : samples of the incoming signal compared (the first cycle; 200 at 30 Hz).
+    """
+
+    threshold: float = 0.0005
+    window: int = 200
+    buffered: list = field(default_factory=list)
+    log: list = field(default_factory=list)
+
+    def update(self, signal) -> GateDecision:
+        """Compare the first ``window`` samples of ``signal`` with every buffered signal."""
+        head = np.asarray(signal, float)[: self.window]
+        distances = tuple(float(wasserstein_distance(head, b)) for b in self.buffered)
+        known = any(d <= self.threshold for d in distances)
+        decision = GateDecision(distances, self.threshold, drift_detected=not known)
+        self.log.append(decision)
+        return decision
+
+    def remember(self, signal) -> None:
+        """Buffer the first ``window`` samples of a signal the model has now learnt."""
+        self.buffered.append(np.asarray(signal, float)[: self.window].copy())
+
+    @property
+    def drift_detected(self) -> bool:
+        """The verdict of the last :meth:`update`."""
+        return bool(self.log and self.log[-1].drift_detected)
+
+
+def calibrate_threshold(train_signals: dict, test_signals: dict, window: int = 200) -> float:
+    """A threshold that separates "same rig state" from "restarted rig".
+
+    The training and test recordings of one experiment come from the same
+    restart, so their first cycles are the same drift state; first cycles of
+    different experiments are different states. The threshold is the
+    geometric mean of the largest same-state distance and the smallest
+    different-state distance (or 0.5x the smallest different-state distance
+    when the two overlap, so that every restart is still adapted to).
+    """
+    ids = list(train_signals)
+    heads = {e: np.asarray(train_signals[e], float)[:window] for e in ids}
+    same = [wasserstein_distance(heads[e], np.asarray(test_signals[e], float)[:window]) for e in ids]
+    different = [wasserstein_distance(heads[a], heads[b]) for i, a in enumerate(ids) for b in ids[i + 1:]]
+    lo, hi = max(same), min(different)
+    return float(np.sqrt(lo * hi)) if lo < hi else 0.5 * hi

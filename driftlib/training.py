@@ -1,0 +1,292 @@
+"""Training loops: the plain PyTorch loop and the fast engine that equals it.
+
+Every strategy trains in *phases*: some epochs over the current task's
+minibatches with a loss ::
+
+    w_current * MSE(current) + w_replay * MSE(replay) + w_lwf * L1(current, previous model)
+
+(the replay and LwF terms are optional), updating the static part, the
+dynamic part or both. :func:`run_phase` runs a phase with either engine:
+
+``"plain"``  what a straightforward loop does: every step runs the network
+             on the batch, the replay batch and the frozen previous model.
+``"fast"``   the same arithmetic without the waste. The previous model's
+             outputs on the current batches never change within a task, so
+             they are computed once; when the static part is frozen its
+             features never change either, so they are computed once and
+             the dynamic part is stepped by a hand-written forward/backward
+             and Adam update over one flat parameter vector (no autograd
+             graph, no optimizer bookkeeping per tensor). The update is the
+             same as ``torch.optim.Adam(weight_decay=...)``; results agree
+             with the plain loop to float32 rounding (tests/test_training.py).
+
+Minibatches are 128 consecutive samples in order, each one sequence from a
+zero state (the authors' "unbatched" LSTM input). Replay batches cycle
+through the buffer, 128 samples at a time, one per current batch.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from .network import DriftNet
+
+__all__ = ["LossWeights", "Batches", "ReplayBuffer", "run_phase", "FlatAdam"]
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """Weights of the loss terms (the authors' defaults: 1, 2, 0.95)."""
+
+    current: float = 1.0
+    replay: float = 2.0
+    lwf: float = 0.95
+
+
+class Batches:
+    """A recording cut into consecutive minibatches of ``batch_size`` samples."""
+
+    def __init__(self, voltage_v, angle_deg, batch_size: int = 128):
+        x = torch.as_tensor(np.asarray(voltage_v, np.float32)).reshape(-1, 1)
+        y = torch.as_tensor(np.asarray(angle_deg, np.float32)).reshape(-1, 1)
+        self.x = list(torch.split(x, batch_size))  # each (<=128, 1): one sequence
+        self.y = list(torch.split(y, batch_size))
+
+    def __len__(self):
+        return len(self.x)
+
+
+class ReplayBuffer:
+    """The first ``samples_per_task`` samples (one cycle) of every task learnt so far."""
+
+    def __init__(self, samples_per_task: int = 200, batch_size: int = 128):
+        self.samples_per_task, self.batch_size = samples_per_task, batch_size
+        self.voltage: list[np.ndarray] = []
+        self.angle: list[np.ndarray] = []
+
+    def add(self, voltage_v, angle_deg) -> None:
+        self.voltage.append(np.asarray(voltage_v, float)[: self.samples_per_task])
+        self.angle.append(np.asarray(angle_deg, float)[: self.samples_per_task])
+
+    def __len__(self):
+        return len(self.voltage)
+
+    def batches(self) -> Batches | None:
+        """The buffer, concatenated and cut into minibatches (None when empty)."""
+        if not self.voltage:
+            return None
+        return Batches(np.concatenate(self.voltage), np.concatenate(self.angle), self.batch_size)
+
+
+def _mse(a, b):
+    return torch.mean((a - b) ** 2)
+
+
+def _l1(a, b):
+    return torch.mean(torch.abs(a - b))
+
+
+def _plain_phase(net, current, replay, previous, epochs, optimizer, weights, on_epoch):
+    replay_cycle = itertools.cycle(range(len(replay))) if replay is not None else None
+    for epoch in range(epochs):
+        total = 0.0
+        for x, y in zip(current.x, current.y):
+            out = net(x)
+            loss = weights.current * _mse(out, y)
+            if replay_cycle is not None:
+                k = next(replay_cycle)
+                loss = loss + weights.replay * _mse(net(replay.x[k]), replay.y[k])
+            if previous is not None:
+                with torch.no_grad():
+                    target = previous(x)
+                loss = loss + weights.lwf * _l1(out, target)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            total += loss.item()
+        if on_epoch:
+            on_epoch(epoch, total / len(current))
+
+
+class FlatAdam:
+    """``torch.optim.Adam`` (L2 weight decay, no amsgrad) over one flat vector.
+
+    Parameters are views into ``self.param``, so one update is a handful of
+    vector operations whatever the number of tensors.
+    """
+
+    def __init__(self, tensors, lr=1e-3, betas=(0.9, 0.999), eps=1e-8, weight_decay=0.0,
+                 state=None):
+        self.shapes = [t.shape for t in tensors]
+        self.param = torch.cat([t.detach().reshape(-1) for t in tensors]).clone()
+        self.grad = torch.zeros_like(self.param)
+        self.lr, self.betas, self.eps, self.weight_decay = lr, betas, eps, weight_decay
+        self.m = torch.zeros_like(self.param)
+        self.v = torch.zeros_like(self.param)
+        self.step_count = 0
+        if state is not None:  # continue a torch Adam's moments (the authors' variant)
+            self.m, self.v, self.step_count = state
+
+    def views(self, flat):
+        out, start = [], 0
+        for shape in self.shapes:
+            n = int(np.prod(shape))
+            out.append(flat[start:start + n].view(shape))
+            start += n
+        return out
+
+    @torch.no_grad()
+    def step(self):
+        beta1, beta2 = self.betas
+        self.step_count += 1
+        g = self.grad
+        if self.weight_decay:
+            g.add_(self.param, alpha=self.weight_decay)  # L2 decay, as torch's Adam
+        self.m.lerp_(g, 1 - beta1)
+        self.v.mul_(beta2).addcmul_(g, g, value=1 - beta2)
+        bias1 = 1 - beta1 ** self.step_count
+        bias2_sqrt = (1 - beta2 ** self.step_count) ** 0.5
+        denom = self.v.sqrt().div_(bias2_sqrt).add_(self.eps)
+        self.param.addcdiv_(self.m, denom, value=-self.lr / bias1)
+
+
+def _adam_state(optimizer, params):
+    """(m, v, step) of a torch Adam for ``params``, flattened; None if it has not stepped."""
+    states = [optimizer.state.get(p, {}) for p in params] if optimizer is not None else []
+    if not states or not all("exp_avg" in s for s in states):
+        return None
+    steps = {int(s["step"]) for s in states}
+    m = torch.cat([s["exp_avg"].reshape(-1) for s in states]).clone()
+    v = torch.cat([s["exp_avg_sq"].reshape(-1) for s in states]).clone()
+    return m, v, steps.pop()
+
+
+@torch.no_grad()
+def _fast_dynamic_phase(net, current, replay, previous_out, epochs, optimizer_args, weights,
+                        on_epoch):
+    """Dynamic part only, on precomputed static features; manual forward/backward.
+
+    The current batch and its replay batch are stacked into one matrix, so a
+    step is two large matrix products forward and two backward. Everything
+    that does not change within the phase (features, targets, per-row loss
+    scales) is prepared once per (current batch, replay batch) pair.
+    """
+    dyn = net.dynamic
+    n_cur = len(current)
+    n_rep = len(replay) if replay is not None else 0
+    feats = [net.static(x) for x in current.x]                      # each (n, 64)
+    rep_feats = [net.static(x) for x in replay.x] if n_rep else []
+
+    def stack(i, k):
+        n = feats[i].shape[0]
+        parts_f, parts_y = [feats[i]], [current.y[i].reshape(-1)]
+        # d(loss)/d(out) per row before the error: 2 w / N for each MSE term.
+        grad_scale = [torch.full((n,), 2.0 * weights.current / n)]
+        if n_rep:
+            r = rep_feats[k].shape[0]
+            parts_f.append(rep_feats[k])
+            parts_y.append(replay.y[k].reshape(-1))
+            grad_scale.append(torch.full((r,), 2.0 * weights.replay / r))
+        return torch.cat(parts_f), torch.cat(parts_y), torch.cat(grad_scale), n
+
+    # Replay batch k goes with step s: k = s mod n_rep, so (i, k) pairs repeat.
+    pairs = {}
+    params = [dyn.hidden.weight, dyn.hidden.bias, dyn.out.weight, dyn.out.bias]
+    adam = FlatAdam(params, **optimizer_args)
+    w1, b1, w2, b2 = adam.views(adam.param)                         # (256,64) (256,) (1,256) (1,)
+    gw1, gb1, gw2, gb2 = adam.views(adam.grad)
+    w2_row, gw2_row = w2[0], gw2[0]
+    lwf_scale = weights.lwf / 1.0
+    step = 0
+    for epoch in range(epochs):
+        total = torch.zeros(())
+        for i in range(n_cur):
+            key = (i, step % n_rep if n_rep else 0)
+            if key not in pairs:
+                pairs[key] = stack(*key)
+            f_all, y_all, grad_scale, n = pairs[key]
+            step += 1
+            pre = torch.addmm(b1, f_all, w1.t())                     # (N, 256)
+            h = torch.relu(pre)
+            out = torch.addmv(b2, h, w2_row)                         # (N,)
+            err = out - y_all
+            dout = err * grad_scale
+            total.add_(torch.dot(err * err, grad_scale), alpha=0.5)  # sum of w * MSE terms
+            if previous_out is not None:
+                diff = out[:n] - previous_out[i]
+                dout[:n].add_(torch.sign(diff), alpha=lwf_scale / n)
+                total.add_(diff.abs().sum(), alpha=lwf_scale / n)
+            # Backward through Linear(256, 1), ReLU, Linear(64, 256).
+            torch.mv(h.t(), dout, out=gw2_row)
+            torch.sum(dout, 0, keepdim=True, out=gb2)
+            dh = torch.ops.aten.threshold_backward(torch.outer(dout, w2_row), h, 0.0)
+            torch.mm(dh.t(), f_all, out=gw1)
+            torch.sum(dh, 0, out=gb1)
+            adam.step()
+        if on_epoch:
+            on_epoch(epoch, float(total) / n_cur)
+    for p, v in zip(params, (w1, b1, w2, b2)):
+        p.copy_(v)
+
+
+def run_phase(net: DriftNet, current: Batches, *, epochs: int, train: str, optimizer=None,
+              optimizer_args: dict | None = None, weights: LossWeights = LossWeights(),
+              replay: Batches | None = None, previous: nn.Module | None = None,
+              engine: str = "fast", on_epoch=None):
+    """Run one training phase; return the optimizer to continue with (if any).
+
+    train : ``"static"``, ``"dynamic"`` or ``"all"`` - the parts updated.
+    optimizer : a torch optimizer over the trainable parameters; when None
+        one is made from ``optimizer_args`` (Adam). A dynamic-only phase of
+        the fast engine continues that optimizer's Adam moments.
+    replay, previous : replay batches and the frozen previous model, or None
+        to leave out the replay or the LwF term.
+    """
+    if engine not in ("plain", "fast"):
+        raise ValueError(f"engine must be 'plain' or 'fast', got {engine!r}")
+    net.freeze("all")
+    net.freeze(train, frozen=False)
+    if previous is not None:
+        previous.eval()
+        for p in previous.parameters():
+            p.requires_grad_(False)
+    args = dict(optimizer_args or {"lr": 1e-3})
+    trainable = [p for p in net.parameters() if p.requires_grad]
+    if engine == "fast" and train == "dynamic":
+        dyn_params = list(net.dynamic.parameters())
+        state = _adam_state(optimizer, dyn_params)
+        if optimizer is not None:
+            group = optimizer.param_groups[0]
+            args = {"lr": group["lr"], "betas": group["betas"], "eps": group["eps"],
+                    "weight_decay": group["weight_decay"]}
+        previous_out = None
+        if previous is not None:
+            with torch.no_grad():
+                previous_out = [previous(x).reshape(-1) for x in current.x]
+        _fast_dynamic_phase(net, current, replay, previous_out, epochs, {**args, "state": state},
+                            weights, on_epoch)
+        return None
+    if optimizer is None:
+        optimizer = torch.optim.Adam(trainable, **args)
+    if engine == "fast" and previous is not None:
+        with torch.no_grad():
+            cached = [previous(x) for x in current.x]
+        lookup = {id(x): out for x, out in zip(current.x, cached)}
+        previous = _Cached(lookup, previous)
+    _plain_phase(net, current, replay, previous, epochs, optimizer, weights, on_epoch)
+    return optimizer
+
+
+class _Cached(nn.Module):
+    """The previous model, answering from outputs computed once per batch."""
+
+    def __init__(self, lookup, model):
+        super().__init__()
+        self.lookup, self.model = lookup, model
+
+    def forward(self, x):
+        return self.lookup[id(x)] if id(x) in self.lookup else self.model(x)

@@ -1,4 +1,4 @@
-"""Command line: ``python -m driftlib {twin,reproduce} ...``."""
+"""Command line: ``python -m driftlib {twin,reproduce,bench} ...``."""
 from __future__ import annotations
 
 import argparse
@@ -32,6 +32,12 @@ def _reproduce(args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(args)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m driftlib", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -51,6 +57,19 @@ def main(argv=None) -> int:
     rep.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
     rep.add_argument("--only", nargs="*", help="notebook prefixes to run, e.g. 02 03")
     rep.set_defaults(func=_reproduce)
+
+    from .reproduce import ROOT
+
+    bench = sub.add_parser("bench", help="time base training, an adaptive task and the full grid")
+    bench.add_argument("--data", type=Path, default=ROOT / "data" / "default")
+    bench.add_argument("--json", action="store_true", help="print one JSON line")
+    bench.add_argument("--trials", type=int, default=5)
+    bench.add_argument("--workers", type=int, default=2)
+    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--no-grid", action="store_true", help="skip the full grid (minutes)")
+    bench.add_argument("--compare-plain", action="store_true",
+                       help="also time one adaptive task with the plain PyTorch loop")
+    bench.set_defaults(func=_bench)
 
     args = parser.parse_args(argv)
     return args.func(args)

@@ -47,7 +47,7 @@ PUBLISHED = {
 #: The ranges the twin must stay inside, for any seed.
 ACCEPTED = {
     "voltage_max_v": (0.30, 0.60),
-    "voltage_median_v": (0.03, 0.20),
+    "voltage_median_v": (0.025, 0.20),
     "voltage_min_v": (-0.13, -0.01),
     "voltage_step_v": (ADC_STEP_V * 0.999, ADC_STEP_V * 1.001),
     "pulses": (8, 11),

@@ -6,6 +6,8 @@ Each stage is a small, documented physical model:
 
 1. **Pressure programme** - inflation pulses whose peak heights follow a
    staircase (rising, falling, paired or irregular), one every 4.6-6.8 s.
+   The training and test recordings of an experiment run the same
+   programme (as an operator would), each from its own starting pulse.
 2. **Actuator** - a saturating pressure-to-bending map,
    ``theta_eq = theta_sat * tanh(p / p_sat)``. The wire sits on the
    strain-limiting layer and sees this bending at once; the tip follows it
@@ -55,7 +57,7 @@ from .study import COLUMNS, StudyMeta, write_study
 
 __all__ = ["ProgrammeConfig", "ActuatorConfig", "PiezoConfig", "ElectronicsConfig",
            "CameraConfig", "RestartRanges", "TwinConfig", "Restart", "draw_restart",
-           "pressure_programme", "simulate_recording", "simulate_study", "SCENARIOS"]
+           "Programme", "draw_programme", "pressure_programme", "simulate_recording", "simulate_study", "SCENARIOS"]
 
 
 @dataclass(frozen=True)
@@ -178,8 +180,33 @@ def draw_restart(config: TwinConfig, seed) -> Restart:
     )
 
 
-def _staircase(rng, cfg: ProgrammeConfig, n_pulses: int) -> np.ndarray:
-    """Peak angles (deg) of the pulses of one recording."""
+@dataclass(frozen=True)
+class Programme:
+    """What the operator programmed for one experiment: pulse period and peak angles.
+
+    ``peaks_deg`` is one full cycle of the staircase, repeated as long as a
+    recording lasts; the training and test recordings of an experiment run
+    the same programme, each starting at its own pulse of the cycle.
+    """
+
+    period_s: float
+    peaks_deg: tuple
+    start_pulse: int = 0
+
+    def starting_at(self, pulse: int) -> "Programme":
+        return replace(self, start_pulse=int(pulse) % len(self.peaks_deg))
+
+    def peaks(self, n_pulses: int) -> np.ndarray:
+        cycle = np.asarray(self.peaks_deg, float)
+        return np.roll(cycle, -self.start_pulse)[np.arange(n_pulses) % len(cycle)]
+
+
+def draw_programme(config: TwinConfig, seed) -> Programme:
+    """A staircase programme: rising, falling, paired (each level twice) or irregular."""
+    rng = np.random.default_rng(seed)
+    cfg = config.programme
+    period_s = _uniform(rng, cfg.pulse_period_s)
+    n_pulses = int(np.ceil(config.n_samples / config.sample_rate_hz / period_s))
     low, high = _uniform(rng, cfg.peak_min_deg), _uniform(rng, cfg.peak_max_deg)
     steps = int(rng.integers(cfg.steps[0], cfg.steps[1] + 1))
     pattern = cfg.patterns[int(rng.integers(len(cfg.patterns)))]
@@ -188,23 +215,23 @@ def _staircase(rng, cfg: ProgrammeConfig, n_pulses: int) -> np.ndarray:
     # Steps grow slightly faster than linearly, as in the authors' programmes (9, 20, 32, 45, 61, 79).
     levels = low + (high - low) * (np.arange(steps) / (steps - 1)) ** 1.2
     if pattern == "rising":
-        seq = np.tile(levels, n_pulses // steps + 1)
+        cycle = levels
     elif pattern == "falling":
-        seq = np.tile(levels[::-1], n_pulses // steps + 1)
+        cycle = levels[::-1]
     elif pattern == "paired":
-        seq = np.tile(np.repeat(levels[::-1], 2), n_pulses // (2 * steps) + 1)
+        cycle = np.repeat(levels[::-1], 2)
     else:
-        seq = rng.permutation(np.tile(levels, n_pulses // steps + 1)[:n_pulses])
-    return seq[:n_pulses]
+        cycle = rng.permutation(np.tile(levels, -(-n_pulses // steps)))
+    return Programme(period_s=round(period_s, 6), peaks_deg=tuple(np.round(cycle, 6).tolist()))
 
 
-def pressure_programme(config: TwinConfig, rng) -> tuple[np.ndarray, np.ndarray]:
+def pressure_programme(config: TwinConfig, programme: Programme) -> tuple[np.ndarray, np.ndarray]:
     """Commanded pressure (bar) on the nominal sample grid, and the pulses' peak angles."""
     cfg, act = config.programme, config.actuator
     dt = 1.0 / config.sample_rate_hz
-    period_s = _uniform(rng, cfg.pulse_period_s)
+    period_s = programme.period_s
     n_pulses = int(np.ceil(config.n_samples * dt / period_s))
-    peaks_deg = _staircase(rng, cfg, n_pulses)
+    peaks_deg = programme.peaks(n_pulses)
     # Invert the actuator's tanh map so a pulse aims at its staircase angle.
     peaks_bar = act.saturation_pressure_bar * np.arctanh(peaks_deg / act.saturation_angle_deg)
     t = np.arange(config.n_samples) * dt
@@ -243,13 +270,19 @@ def _prandtl_ishlinskii(x: np.ndarray, max_width: float, n_operators: int) -> np
     return out
 
 
-def simulate_recording(restart: Restart, config: TwinConfig, rng_seed) -> pd.DataFrame:
-    """One recording (train or test) of a restarted rig, in the study's columns."""
+def simulate_recording(restart: Restart, config: TwinConfig, rng_seed,
+                       programme: Programme | None = None) -> pd.DataFrame:
+    """One recording (train or test) of a restarted rig, in the study's columns.
+
+    ``programme`` is drawn from ``rng_seed`` when not given.
+    """
     rng = np.random.default_rng(rng_seed)
     n, dt = config.n_samples, 1.0 / config.sample_rate_hz
     act, ele, cam = config.actuator, config.electronics, config.camera
 
-    command_bar, _ = pressure_programme(config, rng)
+    if programme is None:
+        programme = draw_programme(config, rng.integers(2**63))
+    command_bar, _ = pressure_programme(config, programme)
     # The regulator tracks the command with a short pneumatic lag.
     pressure_bar = _first_order_lag(command_bar, 0.08, dt)
     bending_deg = act.saturation_angle_deg * np.tanh(pressure_bar / act.saturation_pressure_bar)
@@ -326,11 +359,15 @@ def simulate_study(config: TwinConfig = TwinConfig(), seed: int = 0, out: str | 
     ids = [str(i) for i in range(config.n_experiments)]
     train, test, restarts = {}, {}, {}
     for exp_id, seq in zip(ids, per_experiment):
-        restart_seed, train_seed, test_seed = seq.spawn(3)
+        restart_seed, programme_seed, train_seed, test_seed = seq.spawn(4)
         restart = draw_restart(config, restart_seed)
-        restarts[exp_id] = asdict(restart)
-        train[exp_id] = simulate_recording(restart, config, train_seed)
-        test[exp_id] = simulate_recording(restart, config, test_seed)
+        programme = draw_programme(config, programme_seed)
+        # The test recording runs the same programme from another pulse of its cycle.
+        test_start = int(np.random.default_rng(test_seed).integers(len(programme.peaks_deg)))
+        restarts[exp_id] = {**asdict(restart), "programme": asdict(programme),
+                            "test_start_pulse": test_start}
+        train[exp_id] = simulate_recording(restart, config, train_seed, programme)
+        test[exp_id] = simulate_recording(restart, config, test_seed, programme.starting_at(test_start))
     meta = StudyMeta(experiments=ids, sample_rate_hz=config.sample_rate_hz, source="simulated",
                      name=name, twin={"seed": seed, "config": asdict(config), "restarts": restarts},
                      notes="Generated by `python -m driftlib twin`.")

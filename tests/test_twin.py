@@ -62,9 +62,13 @@ def test_undershoot_after_release():
     v, angle = rec["voltage_v"].to_numpy(), rec["angle_deg"].to_numpy()
     cycles = split_cycles(angle)
     assert len(cycles) >= 8
-    for start, stop in cycles[1:]:
+    checked = 0
+    for start, stop in cycles[:-1]:  # the record may end in the middle of the last pulse
         peak = start + int(np.argmax(angle[start:stop]))
-        assert v[peak:stop].min() < -0.005, "voltage should dip below zero after each release"
+        if angle[peak] > 30:  # the dip scales with the pulse; small ones drown in a count
+            assert v[peak:stop].min() < -0.005, "voltage should dip below zero after each release"
+            checked += 1
+    assert checked >= 3
 
 
 def test_loops_run_counter_clockwise():

@@ -9,7 +9,18 @@ Compensation for Soft Sensorized Finger Using Continual Learning"
 - :mod:`driftlib.geometry` - tip angle from two markers (Eq. 1)
 - :mod:`driftlib.hysteresis` - loop areas and the choice of the base
 - :mod:`driftlib.calibration` - the twin against the published statistics
-- :mod:`driftlib.plots` - the figures
+- :mod:`driftlib.plots` - figures of the study; :mod:`driftlib.result_plots` - of the results
+- :mod:`driftlib.network` - the static/dynamic LSTM network
+- :mod:`driftlib.training` - training loops (plain and fast engine)
+- :mod:`driftlib.gate` - the Wasserstein drift gate
+- :mod:`driftlib.strategies` - baseline, TL, the ablation and the paper's method
+- :mod:`driftlib.metrics` - BWT, FWT, forgetting, R² for RMSE
+- :mod:`driftlib.benchmark` - trials of every method into one tidy table
+- :mod:`driftlib.tables` - Table I and the other tables derived from it
+- :mod:`driftlib.bench` - the speed benchmark
+- :mod:`driftlib.frame`, :mod:`driftlib.serial_reader` - the board's frames and their reader
+- :mod:`driftlib.camera` - the marker tracker; :mod:`driftlib.recorder` - the synchronised recorder
+- :mod:`driftlib.emulator` - the board and camera, emulated from the twin
 - :mod:`driftlib.reproduce` - runs the numbered notebooks headless
 """
 __version__ = "0.1.0"

@@ -1,4 +1,4 @@
-"""Command line: ``python -m driftlib {twin,reproduce,bench} ...``."""
+"""Command line: ``python -m driftlib {twin,reproduce,bench,record} ...``."""
 from __future__ import annotations
 
 import argparse
@@ -30,6 +30,18 @@ def _reproduce(args) -> int:
     except pm.PapermillExecutionError:
         return 1
     return 0
+
+
+def _record(args) -> int:
+    from .recorder import record_session
+
+    if not args.emulate and (args.port is None or args.camera is None):
+        print("record: --port and --camera are required unless --emulate is given", file=sys.stderr)
+        return 2
+    summary = record_session(args.out, args.seconds, port=args.port, camera=args.camera,
+                             rate_hz=args.rate_hz, baud=args.baud, emulate=args.emulate,
+                             seed=args.seed, speed=args.speed)
+    return 0 if summary.samples_written else 1
 
 
 def _bench(args) -> int:
@@ -70,6 +82,18 @@ def main(argv=None) -> int:
     bench.add_argument("--compare-plain", action="store_true",
                        help="also time one adaptive task with the plain PyTorch loop")
     bench.set_defaults(func=_bench)
+
+    rec = sub.add_parser("record", help="record one experiment from the board and the camera")
+    rec.add_argument("--port", help="pyserial URL: /dev/ttyACM0, COM3, socket://host:port, loop://")
+    rec.add_argument("--camera", help="camera index (0, 1, ...) or a video file")
+    rec.add_argument("--seconds", type=float, required=True)
+    rec.add_argument("--out", type=Path, required=True, help="experiment file, e.g. study/train/0.txt")
+    rec.add_argument("--rate-hz", type=float, default=30.0)
+    rec.add_argument("--baud", type=int, default=250000)
+    rec.add_argument("--emulate", action="store_true", help="replace board and camera by the twin")
+    rec.add_argument("--seed", type=int, default=0, help="twin seed (with --emulate)")
+    rec.add_argument("--speed", type=float, default=1.0, help="emulation pace, x real time")
+    rec.set_defaults(func=_record)
 
     args = parser.parse_args(argv)
     return args.func(args)

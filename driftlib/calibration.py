@@ -27,8 +27,8 @@ from scipy.signal import find_peaks
 
 from .hysteresis import loop_area_v_deg
 
-__all__ = ["PUBLISHED", "ACCEPTED", "recording_statistics", "study_statistics",
-           "reference_statistics", "comparison_table", "out_of_range"]
+__all__ = ["PUBLISHED", "ACCEPTED", "PUBLISHED_NAIVE", "recording_statistics", "study_statistics",
+           "reference_statistics", "comparison_table", "out_of_range", "naive_reading"]
 
 ADC_STEP_V = 3.3 / 4096
 
@@ -56,6 +56,20 @@ ACCEPTED = {
     "rest_angle_deg": (0.0, 11.0),
     "loop_area_v_deg": (10, 170),
 }
+
+
+#: How the paper's naive model reads the drifted test recordings (Table I, digitised Fig. 5).
+PUBLISHED_NAIVE = {"rmse_deg": (5.5, 17.8), "peak_ratio": (0.55, 0.80), "rest_reading_deg": (8.0, 12.0)}
+
+
+def naive_reading(truth_deg, pred_deg) -> dict:
+    """RMSE, median predicted/true peak ratio and median reading at rest of a model."""
+    truth, pred = np.asarray(truth_deg, float), np.asarray(pred_deg, float)
+    peaks = _pulse_peaks(truth)
+    rest = truth <= np.percentile(truth, 20)
+    return {"rmse_deg": float(np.sqrt(np.mean((pred - truth) ** 2))),
+            "peak_ratio": float(np.median(pred[peaks] / truth[peaks])) if len(peaks) else np.nan,
+            "rest_reading_deg": float(np.median(pred[rest])), "rest_truth_deg": float(np.median(truth[rest]))}
 
 
 def _pulse_peaks(angle_deg: np.ndarray) -> np.ndarray:

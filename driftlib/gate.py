@@ -73,19 +73,19 @@ class WassersteinGate:
         return bool(self.log and self.log[-1].drift_detected)
 
 
-def calibrate_threshold(train_signals: dict, test_signals: dict, window: int = 200) -> float:
-    """A threshold that separates "same rig state" from "restarted rig".
+def calibrate_threshold(signals: dict, fraction: float = 0.005, window: int = 200) -> float:
+    """A threshold in the signals' own unit: ``fraction`` of the typical distance between restarts.
 
-    The training and test recordings of one experiment come from the same
-    restart, so their first cycles are the same drift state; first cycles of
-    different experiments are different states. The threshold is the
-    geometric mean of the largest same-state distance and the smallest
-    different-state distance (or 0.5x the smallest different-state distance
-    when the two overlap, so that every restart is still adapted to).
+    The first cycles (``window`` samples) of the experiments in ``signals``
+    (one per restart) are compared pairwise; the threshold is ``fraction``
+    times the median distance. It scales with the sensor and its unit, so a
+    strain gauge in ADC counts gets a threshold in counts. The default
+    fraction (0.5 %) gives the authors' 0.0005 V, to within 10 %, on the
+    twin's default study (tests/test_gate.py); a smaller fraction adapts to
+    smaller changes.
     """
-    ids = list(train_signals)
-    heads = {e: np.asarray(train_signals[e], float)[:window] for e in ids}
-    same = [wasserstein_distance(heads[e], np.asarray(test_signals[e], float)[:window]) for e in ids]
-    different = [wasserstein_distance(heads[a], heads[b]) for i, a in enumerate(ids) for b in ids[i + 1:]]
-    lo, hi = max(same), min(different)
-    return float(np.sqrt(lo * hi)) if lo < hi else 0.5 * hi
+    if len(signals) < 2:
+        raise ValueError(f"need at least 2 experiments to calibrate, got {len(signals)}")
+    heads = [np.asarray(v, float)[:window] for v in signals.values()]
+    distances = [wasserstein_distance(a, b) for i, a in enumerate(heads) for b in heads[i + 1:]]
+    return float(fraction * np.median(distances))

@@ -35,7 +35,8 @@ optimiser on the dynamic part.
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, field
+import time
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -67,7 +68,6 @@ class TrainingConfig:
 
     def smoke(self) -> "TrainingConfig":
         """Tiny epoch counts, for tests and ``--smoke`` runs."""
-        from dataclasses import replace
         return replace(self, base_epochs=4, baseline_epochs=4, adapt_epochs=6, static_epochs=2)
 
 
@@ -173,8 +173,6 @@ def run_method(method: str, tasks: list[Task], config: TrainingConfig, seed: int
     ``base`` is a trained base model to start from (copied, not changed); it
     is trained here when None. ``progress(message)`` is called once per task.
     """
-    import time
-
     say = progress or (lambda message: None)
     losses, gate_log, seconds = [], [], []
     n = len(tasks)

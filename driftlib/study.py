@@ -32,7 +32,7 @@ import pandas as pd
 
 __all__ = [
     "COLUMNS", "AUTHOR_COLUMNS", "UNITS", "StudyFormatError", "StudyMeta", "Study",
-    "read_experiment", "write_experiment", "load_study", "write_study",
+    "read_experiment", "write_experiment", "load_study", "write_study", "write_meta",
 ]
 
 #: Our column names (with units) for the authors' seven columns, in file order.
@@ -280,5 +280,12 @@ def write_study(out: str | Path, meta: StudyMeta, train: dict[str, pd.DataFrame]
     for split, recs in (("train", train), ("test", test)):
         for exp_id in meta.experiments:
             write_experiment(recs[exp_id], root / split / f"{exp_id}.txt")
+    return write_meta(root, meta)
+
+
+def write_meta(out: str | Path, meta: StudyMeta) -> Path:
+    """Write ``study.json`` into the study folder ``out``."""
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
     (root / "study.json").write_text(json.dumps(asdict(meta), indent=2, sort_keys=True) + "\n")
     return root

@@ -90,17 +90,21 @@ def _l1(a, b):
     return torch.mean(torch.abs(a - b))
 
 
-def _plain_phase(net, current, replay, previous, epochs, optimizer, weights, on_epoch):
+def _autograd_phase(net, current, replay, previous, epochs, optimizer, weights, on_epoch,
+                    previous_out=None):
+    """The plain loop; with ``previous_out`` the previous model's outputs are not recomputed."""
     replay_cycle = itertools.cycle(range(len(replay))) if replay is not None else None
     for epoch in range(epochs):
         total = 0.0
-        for x, y in zip(current.x, current.y):
+        for i, (x, y) in enumerate(zip(current.x, current.y)):
             out = net(x)
             loss = weights.current * _mse(out, y)
             if replay_cycle is not None:
                 k = next(replay_cycle)
                 loss = loss + weights.replay * _mse(net(replay.x[k]), replay.y[k])
-            if previous is not None:
+            if previous_out is not None:
+                loss = loss + weights.lwf * _l1(out, previous_out[i])
+            elif previous is not None:
                 with torch.no_grad():
                     target = previous(x)
                 loss = loss + weights.lwf * _l1(out, target)
@@ -200,7 +204,7 @@ def _fast_dynamic_phase(net, current, replay, previous_out, epochs, optimizer_ar
     w1, b1, w2, b2 = adam.views(adam.param)                         # (256,64) (256,) (1,256) (1,)
     gw1, gb1, gw2, gb2 = adam.views(adam.grad)
     w2_row, gw2_row = w2[0], gw2[0]
-    lwf_scale = weights.lwf / 1.0
+    lwf_scale = weights.lwf
     step = 0
     for epoch in range(epochs):
         total = torch.zeros(())
@@ -272,21 +276,9 @@ def run_phase(net: DriftNet, current: Batches, *, epochs: int, train: str, optim
         return None
     if optimizer is None:
         optimizer = torch.optim.Adam(trainable, **args)
+    previous_out = None
     if engine == "fast" and previous is not None:
         with torch.no_grad():
-            cached = [previous(x) for x in current.x]
-        lookup = {id(x): out for x, out in zip(current.x, cached)}
-        previous = _Cached(lookup, previous)
-    _plain_phase(net, current, replay, previous, epochs, optimizer, weights, on_epoch)
+            previous_out = [previous(x) for x in current.x]
+    _autograd_phase(net, current, replay, previous, epochs, optimizer, weights, on_epoch, previous_out)
     return optimizer
-
-
-class _Cached(nn.Module):
-    """The previous model, answering from outputs computed once per batch."""
-
-    def __init__(self, lookup, model):
-        super().__init__()
-        self.lookup, self.model = lookup, model
-
-    def forward(self, x):
-        return self.lookup[id(x)] if id(x) in self.lookup else self.model(x)

@@ -1,0 +1,106 @@
+"""The firmware's frame format and the Python parser agree; the parser loses no valid frame."""
+import re
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from driftlib.frame import FrameParser, checksum, counts_to_volts, encode_frame
+from tests.conftest import ROOT
+
+SKETCH = (ROOT / "firmware" / "driftlib_due" / "driftlib_due.ino").read_text()
+SPEC = (ROOT / "firmware" / "FRAME_FORMAT.md").read_text()
+
+
+def _c_string(name):
+    value = re.search(rf'{name}\[\] = "((?:[^"\\]|\\.)*)"', SKETCH).group(1)
+    return value.encode().decode("unicode_escape")
+
+
+def _c_printf(fmt, *args):
+    return (fmt.replace("%lu", "%d").replace("%u", "%d") % args).encode()
+
+
+def test_firmware_frame_equals_python_frame():
+    payload_fmt, checksum_fmt = _c_string("PAYLOAD_FORMAT"), _c_string("CHECKSUM_FORMAT")
+    for seq, t_us, a0, a1 in [(0, 0, 0, 0), (12, 400000, 2051, 1203), (2**32 - 1, 2**32 - 1, 4095, 4095)]:
+        payload = _c_printf(payload_fmt, seq, t_us, a0, a1)
+        firmware = b"$" + payload + (checksum_fmt % checksum(payload)).encode()
+        assert firmware == encode_frame(seq, t_us, a0, a1)
+        assert [f.seq for f in FrameParser().feed(firmware)] == [seq]
+
+
+def test_firmware_banner_is_understood():
+    banner = _c_string("BANNER_FORMAT").replace("%s", "1.0.0").replace("%lu", "100").encode()
+    parser = FrameParser()
+    parser.feed(banner)
+    version = re.search(r'#define FIRMWARE_VERSION "([^"]+)"', SKETCH).group(1)
+    assert version == "1.0.0"
+    assert parser.stats.firmware_version == "1.0.0" and parser.stats.rate_hz == 100.0
+
+
+def test_spec_example_is_a_valid_frame():
+    example = re.search(r"Example: `([^`]+)`", SPEC).group(1).encode() + b"\n"
+    assert example == encode_frame(12, 400000, 2051, 1203)
+
+
+def test_counts_to_volts():
+    assert counts_to_volts(2048) == 0.0
+    assert abs(counts_to_volts(2049) - 3.3 / 4096) < 1e-15
+
+
+SAFE_GARBAGE = st.binary(max_size=12).map(lambda b: bytes(x for x in b if x not in b"$#\n"))
+
+
+@st.composite
+def streams(draw):
+    """A stream of frames with gaps, corrupt copies, partial lines and garbage between them."""
+    n = draw(st.integers(1, 30))
+    seq, valid, corrupt, dropped = draw(st.integers(0, 2**32 - 1)), [], 0, 0
+    data = bytearray()
+    for i in range(n):
+        gap = draw(st.sampled_from([1, 1, 1, 1, 2, 5]))
+        if i:
+            seq = (seq + gap) % 2**32
+            dropped += gap - 1
+        frame = encode_frame(seq, draw(st.integers(0, 2**32 - 1)), draw(st.integers(0, 4095)),
+                             draw(st.integers(0, 4095)))
+        data += draw(SAFE_GARBAGE)
+        kind = draw(st.sampled_from(["good", "good", "good", "bad_checksum", "partial"]))
+        if kind == "good":
+            data += frame
+            valid.append(seq)
+        elif kind == "bad_checksum":
+            # Change one digit of the payload: the XOR no longer matches.
+            digits = [k for k in range(1, frame.index(b"*")) if frame[k:k + 1].isdigit()]
+            k = draw(st.sampled_from(digits))
+            new = b"0" if frame[k:k + 1] != b"0" else b"1"
+            data += frame[:k] + new + frame[k + 1:]
+            corrupt += 1
+        else:
+            data += frame[:draw(st.integers(1, len(frame) - 2))]  # cut before its newline
+            corrupt += 1
+    return bytes(data), valid, corrupt
+
+
+@settings(max_examples=1000, deadline=None)
+@given(streams(), st.integers(1, 17))
+def test_parser_loses_no_valid_frame_and_counts_every_corrupt_one(stream, chunk):
+    data, valid, corrupt = stream
+    parser = FrameParser()
+    got = []
+    for i in range(0, len(data), chunk):  # any chunking of the byte stream
+        got += [f.seq for f in parser.feed(data[i:i + chunk])]
+    got += [f.seq for f in parser.feed(b"\n")]  # end of stream flushes a pending partial line
+    assert got == valid
+    s = parser.stats
+    assert s.checksum_errors + s.parse_errors + s.overlong_lines == corrupt
+    # Every sequence jump between good frames is counted as dropped samples.
+    expected_drop = sum((b - a) % 2**32 - 1 for a, b in zip(valid, valid[1:]) if (b - a) % 2**32 != 1)
+    assert s.dropped_samples == expected_drop
+
+
+def test_overlong_line_is_dropped_and_counted():
+    parser = FrameParser()
+    good = encode_frame(1, 2, 3, 4)
+    assert [f.seq for f in parser.feed(b"$" + b"1" * 200 + b"\n" + good)] == [1]
+    assert parser.stats.overlong_lines == 1

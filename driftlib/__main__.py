@@ -24,6 +24,7 @@ def _reproduce(args) -> int:
 
     config = ReproduceConfig(seed=args.seed, smoke=args.smoke, trials=args.trials,
                              out_dir=args.out, only=tuple(args.only or ()),
+                             methods=tuple(args.methods.split(",")),
                              **({"data_dir": args.data} if args.data else {}))
     try:
         reproduce(config)
@@ -67,7 +68,9 @@ def main(argv=None) -> int:
     rep.add_argument("--seed", type=int, default=0)
     rep.add_argument("--trials", type=int, default=5)
     rep.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
-    rep.add_argument("--only", nargs="*", help="notebook prefixes to run, e.g. 02 03")
+    rep.add_argument("--only", nargs="*", help="notebook prefixes to run, e.g. 20 50")
+    rep.add_argument("--methods", default="baseline,tl,rr_no_adaptive,cl",
+                     help="methods of the benchmark notebook, comma-separated")
     rep.set_defaults(func=_reproduce)
 
     from .reproduce import ROOT

@@ -35,6 +35,7 @@ class ReproduceConfig:
     seed : the one seed every notebook derives its randomness from.
     smoke : tiny epoch counts and short recordings, for tests.
     trials : independent trials of every method (the paper uses 5).
+    methods : the methods the benchmark notebook runs.
     only : notebook name prefixes to run (all when empty).
     """
 
@@ -43,6 +44,7 @@ class ReproduceConfig:
     seed: int = 0
     smoke: bool = False
     trials: int = 5
+    methods: tuple = ("baseline", "tl", "rr_no_adaptive", "cl")
     only: tuple = ()
 
 
@@ -77,7 +79,8 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
     for sub in ("notebooks", "figures", "tables"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     params = {"DATA_DIR": str(Path(config.data_dir).resolve()), "OUT_DIR": str(out),
-              "SEED": config.seed, "SMOKE": config.smoke, "TRIALS": config.trials}
+              "SEED": config.seed, "SMOKE": config.smoke, "TRIALS": config.trials,
+              "METHODS": ",".join(config.methods)}
     todo = [nb for nb in notebooks() if not config.only or nb.name.startswith(tuple(config.only))]
     # The kernel imports driftlib from this checkout, whatever its working folder.
     os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])

@@ -89,8 +89,10 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
     for i, nb in enumerate(todo, start=1):
         print(f"[{i}/{len(todo)}] {nb.name} ...", flush=True)
         start = time.time()
+        declared = pm.inspect_notebook(str(nb))  # pass each notebook only what it declares
         try:
-            pm.execute_notebook(str(nb), str(out / "notebooks" / nb.name), parameters=params,
+            pm.execute_notebook(str(nb), str(out / "notebooks" / nb.name),
+                                parameters={k: v for k, v in params.items() if k in declared},
                                 cwd=str(NOTEBOOKS), kernel_name="python3", progress_bar=False)
         except pm.PapermillExecutionError as err:
             message = f"{nb.name}, cell {err.exec_count}: {err.ename}: {err.evalue}"

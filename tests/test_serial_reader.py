@@ -103,3 +103,28 @@ def test_pty_port_is_opened_exclusively(tmp_path):
     first.close()
     os.close(master)
     os.close(slave)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from tests.test_frame import streams  # noqa: E402
+
+
+@settings(max_examples=1000, deadline=None)
+@given(streams(), st.integers(1, 23), st.data())
+def test_reader_loses_no_valid_frame_across_a_disconnect(stream, chunk, data):
+    raw, valid, corrupt = stream
+    chunks = [raw[i:i + chunk] for i in range(0, len(raw), chunk)] + [b"\n"]
+    cut = data.draw(st.integers(0, len(chunks)))
+    ports = [FlakyPort(chunks[:cut], fail_at=cut), FlakyPort(chunks[cut:])]
+    reader = SerialReader(SerialConfig(url="/dev/fake"), opener=lambda url, **kw: ports.pop(0),
+                          clock=lambda: 0.0, sleep=lambda s: None)
+    reader.open()
+    got = []
+    for _ in range(len(chunks) + 2):
+        got += [f.seq for f in reader.read_available()]
+    assert got == valid
+    s = reader.stats
+    assert s.checksum_errors + s.parse_errors + s.overlong_lines == corrupt
+    assert len(reader.disconnects) == 1 and reader.disconnects[0].up_s is not None

@@ -130,7 +130,10 @@ def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, se
 
 
 def _run_trial_star(args):
-    return run_trial(*args, progress=lambda m: print(m, flush=True))
+    import sys
+
+    # Progress goes to stderr, so that stdout stays for results (bench --json).
+    return run_trial(*args, progress=lambda m: print(m, file=sys.stderr, flush=True))
 
 
 def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=print) -> GridResult:

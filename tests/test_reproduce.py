@@ -2,8 +2,6 @@
 import subprocess
 import sys
 
-import pytest
-
 from driftlib.reproduce import notebooks
 from tests.conftest import ROOT
 

@@ -27,7 +27,7 @@ import time
 import numpy as np
 import pandas as pd
 
-from .frame import ADC_BITS, ADC_REFERENCE_V, encode_frame
+from .frame import ADC_BITS, ADC_REFERENCE_V, encode_banner, encode_frame
 
 __all__ = ["EmulatedDue", "emulated_rig", "PRESSURE_V_PER_BAR"]
 
@@ -51,8 +51,7 @@ class EmulatedDue:
         self._stop = threading.Event()
 
     def banner(self) -> bytes:
-        return b"# driftlib-due %s rate_hz=%d bits=12 channels=A0,A1\n" % (
-            FIRMWARE_VERSION.encode(), int(round(self.rate_hz)))
+        return encode_banner(FIRMWARE_VERSION, self.rate_hz)
 
     def stream(self):
         """The byte lines the board sends: the banner, then one frame per sample."""

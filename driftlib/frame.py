@@ -21,7 +21,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
-__all__ = ["Frame", "ParserStats", "FrameParser", "encode_frame", "checksum", "counts_to_volts",
+__all__ = ["Frame", "ParserStats", "FrameParser", "encode_frame", "encode_banner", "checksum", "counts_to_volts",
            "ADC_BITS", "ADC_REFERENCE_V", "MAX_FRAME_BYTES", "FRAME_VERSION"]
 
 FRAME_VERSION = 1
@@ -46,6 +46,12 @@ def encode_frame(seq: int, t_us: int, a0: int, a1: int) -> bytes:
     """One frame exactly as the firmware prints it."""
     payload = b"%d,%d,%d,%d" % (seq % SEQ_MODULO, t_us % SEQ_MODULO, a0, a1)
     return b"$" + payload + b"*%02X\n" % checksum(payload)
+
+
+def encode_banner(firmware_version: str, rate_hz: float) -> bytes:
+    """The start-up line the firmware prints (a ``#`` comment the parser reads)."""
+    return b"# driftlib-due %s rate_hz=%d bits=12 channels=A0,A1\n" % (
+        firmware_version.encode(), int(round(rate_hz)))
 
 
 def counts_to_volts(counts, zero_counts: float = 2 ** (ADC_BITS - 1)):

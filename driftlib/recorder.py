@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .frame import ADC_BITS, ADC_REFERENCE_V, counts_to_volts
+from .study import format_row
 
 __all__ = ["RecorderConfig", "RecordingSummary", "record", "record_session"]
 
@@ -105,9 +106,8 @@ def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = Re
             if prev is not None:
                 integral += 0.5 * (v + prev[1]) * (t - prev[0])
             prev = (t, v)
-            fh.write(",".join(repr(float(x)) for x in (
-                round(t, 6), round(p, 5), round(integral, 6), round(v, 6), round(angle, 6),
-                round(raw_angle, 6), 0.0)) + "\n")
+            fh.write(format_row((round(t, 6), round(p, 5), round(integral, 6), round(v, 6),
+                                 round(angle, 6), round(raw_angle, 6), 0.0)))
             fh.flush()
             summary.samples_written += 1
 

@@ -32,7 +32,7 @@ import pandas as pd
 
 __all__ = [
     "COLUMNS", "AUTHOR_COLUMNS", "UNITS", "StudyFormatError", "StudyMeta", "Study",
-    "read_experiment", "write_experiment", "load_study", "write_study", "write_meta",
+    "read_experiment", "write_experiment", "format_row", "load_study", "write_study", "write_meta",
 ]
 
 #: Our column names (with units) for the authors' seven columns, in file order.
@@ -192,7 +192,14 @@ def write_experiment(frame: pd.DataFrame, path: str | Path) -> None:
     values = frame[list(COLUMNS)].to_numpy(dtype=float).tolist()
     with path.open("w") as fh:
         for row in values:
-            fh.write(",".join(repr(v) for v in row) + "\n")
+            fh.write(format_row(row))
+
+
+def format_row(values) -> str:
+    """One line of an experiment file: seven floats, shortest round-trip form, newline."""
+    if len(values) != len(COLUMNS):
+        raise ValueError(f"expected {len(COLUMNS)} values ({', '.join(COLUMNS)}), got {len(values)}")
+    return ",".join(repr(float(v)) for v in values) + "\n"
 
 
 def _experiment_ids(folder: Path) -> list[str]:

@@ -4,7 +4,7 @@ import re
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from driftlib.frame import FrameParser, checksum, counts_to_volts, encode_frame
+from driftlib.frame import FrameParser, checksum, counts_to_volts, encode_banner, encode_frame
 from tests.conftest import ROOT
 
 SKETCH = (ROOT / "firmware" / "driftlib_due" / "driftlib_due.ino").read_text()
@@ -31,6 +31,7 @@ def test_firmware_frame_equals_python_frame():
 
 def test_firmware_banner_is_understood():
     banner = _c_string("BANNER_FORMAT").replace("%s", "1.0.0").replace("%lu", "100").encode()
+    assert banner == encode_banner("1.0.0", 100)
     parser = FrameParser()
     parser.feed(banner)
     version = re.search(r'#define FIRMWARE_VERSION "([^"]+)"', SKETCH).group(1)

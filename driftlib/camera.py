@@ -21,6 +21,7 @@ Example
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,33 +103,25 @@ class MarkerTracker:
 class VideoSource:
     """Frames from a camera index or a video file, each with its time (s).
 
-    A file's frames are timed by their index and its frame rate; a live
-    camera's by the monotonic clock from the first frame read.
+    A file's frames are timed by their index and its frame rate (s from its
+    first frame); a live camera's by ``time.monotonic()`` when read, so a
+    recorder can put them on its own clock.
     """
 
     def __init__(self, source, fps: float | None = None):
-        import time
-
-        self._time = time.monotonic
         self.live = isinstance(source, int) or (isinstance(source, str) and source.isdigit())
         self.capture = cv2.VideoCapture(int(source) if self.live else str(source))
         if not self.capture.isOpened():
             raise OSError(f"cannot open camera/video {source!r}")
         self.fps = fps or self.capture.get(cv2.CAP_PROP_FPS) or 30.0
         self.index = 0
-        self._t0 = None
 
     def read(self):
         """``(time_s, frame)``, or None at the end of a file."""
         ok, frame = self.capture.read()
         if not ok:
             return None
-        if self.live:
-            now = self._time()
-            self._t0 = now if self._t0 is None else self._t0
-            t = now - self._t0
-        else:
-            t = self.index / self.fps
+        t = time.monotonic() if self.live else self.index / self.fps
         self.index += 1
         return t, frame
 

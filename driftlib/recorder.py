@@ -168,7 +168,7 @@ def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = Re
                     break
                 tc, frame = item
                 if camera.live:
-                    tc = time.monotonic() - host_start
+                    tc -= host_start  # monotonic time of the frame -> recording clock
                 obs = tracker.update(frame)
                 summary.camera_frames += 1
                 summary.camera_frames_missing_marker += int(obs.missing)

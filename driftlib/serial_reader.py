@@ -123,8 +123,3 @@ class SerialReader:
                         f"after {event.attempts} attempts; last error: {exc}") from exc
                 self._sleep(delay)
                 delay = min(2 * delay, self.config.reconnect_max_s)
-
-    def frames(self, until=None):
-        """Yield frames until ``until()`` is true (checked between reads)."""
-        while until is None or not until():
-            yield from self.read_available()

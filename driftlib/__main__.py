@@ -1,4 +1,4 @@
-"""Command line: ``python -m driftlib {twin,reproduce,bench,record} ...``."""
+"""Command line: ``python -m driftlib {twin,import,reproduce,bench,record} ...``."""
 from __future__ import annotations
 
 import argparse
@@ -20,16 +20,25 @@ def _twin(args) -> int:
 def _reproduce(args) -> int:
     import papermill as pm
 
+    from .methods import resolve
     from .reproduce import ReproduceConfig, reproduce
 
+    try:
+        methods = resolve(args.methods)
+    except ValueError as err:
+        print(f"reproduce: --methods: {err}", file=sys.stderr)
+        return 2
     config = ReproduceConfig(seed=args.seed, smoke=args.smoke, trials=args.trials,
-                             out_dir=args.out, only=tuple(args.only or ()),
-                             methods=tuple(args.methods.split(",")),
-                             **({"data_dir": args.data} if args.data else {}))
+                             out_dir=args.out, only=tuple(args.only or ()), methods=methods,
+                             **({"data_dir": args.data} if args.data else {}),
+                             **({"public_data_dir": args.public_data} if args.public_data else {}))
     try:
         reproduce(config)
     except pm.PapermillExecutionError:
         return 1
+    except ValueError as err:
+        print(f"reproduce: {err}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -43,6 +52,28 @@ def _record(args) -> int:
                              rate_hz=args.rate_hz, baud=args.baud, emulate=args.emulate,
                              seed=args.seed, speed=args.speed)
     return 0 if summary.samples_written else 1
+
+
+def _import(args) -> int:
+    from .datasets import BerkeleyConfig, ThuruthelConfig, import_berkeley, import_thuruthel
+    from .study import StudyFormatError
+
+    try:
+        if args.kind == "berkeley":
+            config = BerkeleyConfig(volts_per_count=args.volts_per_count, sample_rate_hz=args.sample_rate_hz)
+            meta = import_berkeley(args.sources, args.out, config, base=args.base, overwrite=args.overwrite)
+        else:
+            if len(args.sources) != 1:
+                print(f"import thuruthel: expected one .mat file, got {len(args.sources)}", file=sys.stderr)
+                return 2
+            config = ThuruthelConfig(segments=args.segments, sample_rate_hz=args.sample_rate_hz)
+            meta = import_thuruthel(args.sources[0], args.out, config, overwrite=args.overwrite)
+    except ValueError as err:  # StudyFormatError is one; so are the configs' checks
+        print(f"import {args.kind}: {err}", file=sys.stderr)
+        return 1 if isinstance(err, StudyFormatError) else 2
+    print(f"wrote {len(meta.experiments)} experiments to {args.out} "
+          f"(inputs: {', '.join(meta.input_columns)}; assumptions in study.json)")
+    return 0
 
 
 def _bench(args) -> int:
@@ -62,6 +93,21 @@ def main(argv=None) -> int:
     twin.add_argument("--scenario", default="paper", choices=["paper", "small"])
     twin.set_defaults(func=_twin)
 
+    imp = sub.add_parser("import", help="turn public recordings into a study")
+    imp.add_argument("kind", choices=["berkeley", "thuruthel"],
+                     help="berkeley: session CSVs of the strain sensor; thuruthel: 7sensors.mat")
+    imp.add_argument("sources", nargs="+", type=Path, help="source files, in acquisition order")
+    imp.add_argument("--out", type=Path, required=True, help="study folder to write")
+    imp.add_argument("--overwrite", action="store_true", help="replace a study already in --out")
+    imp.add_argument("--sample-rate-hz", type=float, default=30.0,
+                     help="sample rate to assume (the sources record none)")
+    imp.add_argument("--volts-per-count", type=float, default=3.3 / 2 ** 17,
+                     help="berkeley: ADC scale to assume (default ±3.3 V over 18 bits)")
+    imp.add_argument("--base", default=None, help="berkeley: id of the base session "
+                                                  "(default: the least hysteretic)")
+    imp.add_argument("--segments", type=int, default=5, help="thuruthel: consecutive tasks to cut")
+    imp.set_defaults(func=_import)
+
     rep = sub.add_parser("reproduce", help="run the numbered notebooks headless")
     rep.add_argument("--data", type=Path, default=None, help="study folder (default: data/default)")
     rep.add_argument("--out", type=Path, default=None, help="report folder (default: reports/<time>)")
@@ -69,8 +115,12 @@ def main(argv=None) -> int:
     rep.add_argument("--trials", type=int, default=5)
     rep.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
     rep.add_argument("--only", nargs="*", help="notebook prefixes to run, e.g. 20 50")
-    rep.add_argument("--methods", default="baseline,tl,rr_no_adaptive,cl",
-                     help="methods of the benchmark notebook, comma-separated")
+    rep.add_argument("--methods", default="all",
+                     help="methods of the benchmark and comparison notebooks: 'all' (default) or "
+                          "comma-separated registered names")
+    rep.add_argument("--public-data", type=Path, default=None,
+                     help="folder of the public recordings the comparison notebook imports "
+                          "(default: ../shared/data/public beside the checkout)")
     rep.set_defaults(func=_reproduce)
 
     from .reproduce import ROOT

@@ -16,9 +16,9 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from .benchmark import GridConfig, configure_torch, run_grid, trial_seed
-from .hysteresis import select_base
-from .strategies import Task, TrainingConfig, run_method, train_base
+from .benchmark import GridConfig, configure_torch, run_grid
+from .hysteresis import ensure_base
+from .strategies import Task, TrainingConfig, TrialSeeds, run_method, train_base
 from .study import load_study
 
 __all__ = ["bench"]
@@ -33,21 +33,20 @@ def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
     """Run the timings; return them as a dict (seconds)."""
     configure_torch()
     study = load_study(data_dir)
-    study.meta.base = select_base(study.train)
+    ensure_base(study)
     config = TrainingConfig()
     tasks = Task.from_study(study, config.max_samples)
-    s = trial_seed(seed, 0)
     start = time.perf_counter()
-    base = train_base(tasks[0], config, s)
+    base = train_base(tasks[0], config, TrialSeeds(seed, 0).torch("base"))
     out = {"base_training_s": round(time.perf_counter() - start, 2)}
     _say(f"base training: {out['base_training_s']} s")
-    cl = run_method("cl", tasks, config, s, base=base, progress=_say)
+    cl = run_method("cl", tasks, config, seed, base=base, progress=_say)
     adapted = [sec for (t, trained, _), sec in zip(cl.gate, cl.train_seconds[1:]) if trained]
     out["adaptive_task_s"] = round(sum(adapted) / len(adapted), 2) if adapted else None
     out["adaptive_task_max_s"] = round(max(adapted), 2) if adapted else None
     if compare_plain:
         plain = replace(config, engine="plain")
-        res = run_method("cl", tasks[:2], plain, s, base=base, progress=_say)
+        res = run_method("cl", tasks[:2], plain, seed, base=base, progress=_say)
         out["plain_adaptive_task_s"] = round(res.train_seconds[1], 2)
     if grid:
         start = time.perf_counter()

@@ -29,7 +29,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import wasserstein_distance
 
-__all__ = ["WassersteinGate", "GateDecision", "calibrate_threshold"]
+__all__ = ["WassersteinGate", "GateDecision", "calibrate_threshold", "resolve_threshold", "signal_distance"]
+
+
+def signal_distance(a, b) -> float:
+    """1-D Wasserstein distance between two signals' values; for (T, C) signals, the mean over channels."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.ndim == 1:
+        return float(wasserstein_distance(a, b))
+    return float(np.mean([wasserstein_distance(a[:, c], b[:, c]) for c in range(a.shape[1])]))
 
 
 @dataclass(frozen=True)
@@ -47,6 +55,9 @@ class WassersteinGate:
 
     threshold : distances at or below it mean "already known" (signal units; V by default).
     window : samples of the incoming signal compared (the first cycle; 200 at 30 Hz).
+
+    A signal of several channels, (T, C), is compared channel by channel and
+    the distances averaged (:func:`signal_distance`).
     """
 
     threshold: float = 0.0005
@@ -57,7 +68,7 @@ class WassersteinGate:
     def update(self, signal) -> GateDecision:
         """Compare the first ``window`` samples of ``signal`` with every buffered signal."""
         head = np.asarray(signal, float)[: self.window]
-        distances = tuple(float(wasserstein_distance(head, b)) for b in self.buffered)
+        distances = tuple(signal_distance(head, b) for b in self.buffered)
         known = any(d <= self.threshold for d in distances)
         decision = GateDecision(distances, self.threshold, drift_detected=not known)
         self.log.append(decision)
@@ -71,6 +82,25 @@ class WassersteinGate:
     def drift_detected(self) -> bool:
         """The verdict of the last :meth:`update`."""
         return bool(self.log and self.log[-1].drift_detected)
+
+
+def resolve_threshold(setting, signals: dict | None = None, window: int = 200) -> float:
+    """A gate threshold from a setting: a number (in the input's unit) or ``"calibrated"``.
+
+    ``"calibrated"`` derives it from ``signals`` (one per experiment) with
+    :func:`calibrate_threshold`.
+    """
+    if isinstance(setting, str) and setting.strip() == "calibrated":
+        if signals is None:
+            raise ValueError('a "calibrated" gate threshold needs the experiments\' signals')
+        return calibrate_threshold(signals, window=window)
+    try:
+        value = float(setting)
+    except (TypeError, ValueError):
+        raise ValueError(f'gate threshold must be a number >= 0 or "calibrated", got {setting!r}') from None
+    if not value >= 0 or value == float("inf"):
+        raise ValueError(f'gate threshold must be a number >= 0 or "calibrated", got {setting!r}')
+    return value
 
 
 def calibrate_threshold(signals: dict, fraction: float = 0.005, window: int = 200) -> float:
@@ -87,5 +117,5 @@ def calibrate_threshold(signals: dict, fraction: float = 0.005, window: int = 20
     if len(signals) < 2:
         raise ValueError(f"need at least 2 experiments to calibrate, got {len(signals)}")
     heads = [np.asarray(v, float)[:window] for v in signals.values()]
-    distances = [wasserstein_distance(a, b) for i, a in enumerate(heads) for b in heads[i + 1:]]
+    distances = [signal_distance(a, b) for i, a in enumerate(heads) for b in heads[i + 1:]]
     return float(fraction * np.median(distances))

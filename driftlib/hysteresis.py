@@ -28,7 +28,7 @@ import pandas as pd
 from scipy.signal import find_peaks
 
 __all__ = ["loop_area_v_deg", "shoelace_area", "split_cycles", "cycle_areas_v_deg",
-           "max_gap_percent", "select_base", "hysteresis_table"]
+           "max_gap_percent", "select_base", "ensure_base", "hysteresis_table"]
 
 
 def loop_area_v_deg(voltage_v, angle_deg) -> float:
@@ -88,9 +88,21 @@ def max_gap_percent(voltage_v, angle_deg, n_grid: int = 50, **split_kwargs) -> f
 
 
 def select_base(recordings: dict[str, pd.DataFrame]) -> str:
-    """Id of the experiment with the lowest loop area: the paper's base signal."""
-    areas = {e: loop_area_v_deg(df["voltage_v"], df["angle_deg"]) for e, df in recordings.items()}
+    """Id of the experiment with the smallest loop area in magnitude: the paper's base signal.
+
+    The magnitude, because a sensor whose voltage falls as it bends draws
+    its loops the other way round and so has a negative ``integral V dtheta``;
+    the least hysteretic experiment is the one closest to zero either way.
+    """
+    areas = {e: abs(loop_area_v_deg(df["voltage_v"], df["angle_deg"])) for e, df in recordings.items()}
     return min(areas, key=areas.get)
+
+
+def ensure_base(study) -> str:
+    """The study's base: the one ``study.json`` names, else the least hysteretic (set on the study)."""
+    if study.meta.base is None:
+        study.meta.base = select_base(study.train)
+    return study.meta.base
 
 
 def hysteresis_table(recordings: dict[str, pd.DataFrame]) -> pd.DataFrame:

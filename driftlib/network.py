@@ -1,6 +1,7 @@
 """The network of the paper: a static LSTM part and a dynamic MLP part.
 
-Static part: LSTM(1 -> 16, one layer), Linear(16 -> 64), ReLU.
+Static part: LSTM(C -> 16, one layer), Linear(16 -> 64), ReLU, with C the
+number of input channels (1 for the paper's single piezo wire).
 Dynamic part: Linear(64 -> 256), ReLU, Linear(256 -> 1).
 
 The authors feed a "raw, unbatched 1-D signal": a tensor of shape (T, 1),
@@ -21,19 +22,19 @@ import numpy as np
 import torch
 from torch import nn
 
-__all__ = ["StaticPart", "DynamicPart", "DriftNet", "predict"]
+__all__ = ["StaticPart", "DynamicPart", "DriftNet", "predict", "as_input", "channels"]
 
 
 class StaticPart(nn.Module):
-    """LSTM(1, 16) -> Linear(16, 64) -> ReLU: the features the dynamic part maps to an angle."""
+    """LSTM(C, 16) -> Linear(16, 64) -> ReLU: the features the dynamic part maps to an angle."""
 
-    def __init__(self, hidden: int = 16, features: int = 64):
+    def __init__(self, hidden: int = 16, features: int = 64, input_channels: int = 1):
         super().__init__()
-        self.lstm = nn.LSTM(1, hidden, num_layers=1, batch_first=True)
+        self.lstm = nn.LSTM(input_channels, hidden, num_layers=1, batch_first=True)
         self.linear = nn.Linear(hidden, features)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h, _ = self.lstm(x)  # (T, hidden) for an unbatched (T, 1) input
+        h, _ = self.lstm(x)  # (T, hidden) for an unbatched (T, C) input
         return torch.relu(self.linear(h))
 
 
@@ -57,19 +58,20 @@ class DynamicPart(nn.Module):
 
 
 class DriftNet(nn.Module):
-    """Static part followed by dynamic part; maps voltage (V) to angle (deg)."""
+    """Static part followed by dynamic part; maps voltage (V, C channels) to angle (deg)."""
 
-    def __init__(self):
+    def __init__(self, input_channels: int = 1):
         super().__init__()
-        self.static = StaticPart()
+        self.input_channels = input_channels
+        self.static = StaticPart(input_channels=input_channels)
         self.dynamic = DynamicPart()
 
     @classmethod
-    def create(cls, seed: int) -> "DriftNet":
+    def create(cls, seed: int, input_channels: int = 1) -> "DriftNet":
         """A network with PyTorch's default initialisation drawn from ``seed``."""
         generator_state = torch.random.get_rng_state()
         torch.manual_seed(seed)
-        net = cls()
+        net = cls(input_channels)
         torch.random.set_rng_state(generator_state)
         return net
 
@@ -84,8 +86,19 @@ class DriftNet(nn.Module):
                 p.requires_grad_(not frozen)
 
 
+def as_input(voltage_v) -> torch.Tensor:
+    """A recording as the network's unbatched input: (T,) or (T, C) -> float32 (T, C)."""
+    x = torch.as_tensor(np.asarray(voltage_v, dtype=np.float32))
+    return x.reshape(-1, 1) if x.ndim == 1 else x
+
+
+def channels(voltage_v) -> int:
+    """Number of input channels of a recording: 1 for (T,), C for (T, C)."""
+    shape = np.shape(voltage_v)
+    return 1 if len(shape) == 1 else int(shape[1])
+
+
 @torch.no_grad()
 def predict(net: nn.Module, voltage_v: np.ndarray) -> np.ndarray:
     """Angle (deg) for a whole recording, evaluated as one sequence."""
-    x = torch.as_tensor(np.asarray(voltage_v, dtype=np.float32)).reshape(-1, 1)
-    return net(x).reshape(-1).numpy().astype(float)
+    return net(as_input(voltage_v)).reshape(-1).numpy().astype(float)

@@ -35,8 +35,11 @@ class ReproduceConfig:
     seed : the one seed every notebook derives its randomness from.
     smoke : tiny epoch counts and short recordings, for tests.
     trials : independent trials of every method (the paper uses 5).
-    methods : the methods the benchmark notebook runs.
+    methods : the methods the benchmark and comparison notebooks run
+        (every registered method by default).
     only : notebook name prefixes to run (all when empty).
+    public_data_dir : the public recordings the comparison notebook imports
+        (``../shared/data/public`` beside the checkout; skipped where absent).
     """
 
     data_dir: Path = ROOT / "data" / "default"
@@ -44,8 +47,9 @@ class ReproduceConfig:
     seed: int = 0
     smoke: bool = False
     trials: int = 5
-    methods: tuple = ("baseline", "tl", "rr_no_adaptive", "cl")
+    methods: tuple = ("all",)
     only: tuple = ()
+    public_data_dir: Path = ROOT.parent / "shared" / "data" / "public"
 
 
 def notebooks(folder: Path = NOTEBOOKS) -> list[Path]:
@@ -78,10 +82,16 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
     out = Path(config.out_dir or ROOT / "reports" / time.strftime("%Y%m%d-%H%M%S")).resolve()
     for sub in ("notebooks", "figures", "tables"):
         (out / sub).mkdir(parents=True, exist_ok=True)
+    from .methods import resolve
+
     params = {"DATA_DIR": str(Path(config.data_dir).resolve()), "OUT_DIR": str(out),
               "SEED": config.seed, "SMOKE": config.smoke, "TRIALS": config.trials,
-              "METHODS": ",".join(config.methods)}
+              "METHODS": ",".join(resolve(config.methods)),
+              "PUBLIC_DATA_DIR": str(Path(config.public_data_dir).resolve())}
     todo = [nb for nb in notebooks() if not config.only or nb.name.startswith(tuple(config.only))]
+    if not todo:
+        raise ValueError(f"no notebook matches --only {' '.join(config.only)}; the notebooks are "
+                         + ", ".join(nb.name for nb in notebooks()))
     # The kernel imports driftlib from this checkout, whatever its working folder.
     os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     done: list[tuple[str, float]] = []

@@ -9,13 +9,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from .methods import method_color, method_label
 from .plots import save
-from .tables import METHOD_LABELS, ablation_table, mean_std
+from .tables import ablation_table, mean_std
 
 __all__ = ["plot_predictions", "plot_bwt_forgetting", "plot_fwt", "plot_r2", "plot_ablation",
            "plot_loss_curves"]
-
-COLORS = {"baseline": "tab:green", "tl": "tab:orange", "rr_no_adaptive": "tab:purple", "cl": "tab:blue"}
 
 
 def plot_predictions(predictions: pd.DataFrame, experiments, methods=("baseline", "cl"),
@@ -32,9 +31,9 @@ def plot_predictions(predictions: pd.DataFrame, experiments, methods=("baseline"
             m = sub[sub.method == method].pivot_table(index="sample", columns="trial", values="pred_deg")
             if m.empty:
                 continue
-            ax.plot(m.index, m.mean(axis=1), color=COLORS[method], lw=0.9,
-                    ls="--" if method == "baseline" else "-", label=METHOD_LABELS[method])
-            ax.fill_between(m.index, m.min(axis=1), m.max(axis=1), color=COLORS[method], alpha=0.2)
+            ax.plot(m.index, m.mean(axis=1), color=method_color(method), lw=0.9,
+                    ls="--" if method == "baseline" else "-", label=method_label(method))
+            ax.fill_between(m.index, m.min(axis=1), m.max(axis=1), color=method_color(method), alpha=0.2)
         ax.set_title(f"task {j} (experiment {experiments[j]}){' - base' if j == 0 else ''}", fontsize=9)
         ax.set_ylabel("angle (deg)")
     for ax in axes.flat[n:]:
@@ -49,7 +48,7 @@ def _bars(ax, table, methods, ylabel):
     for k, method in enumerate(methods):
         sub = table[table.method == method]
         ax.bar(sub.task + (k - (len(methods) - 1) / 2) * width, sub["mean"], width,
-               yerr=sub["std"], color=COLORS.get(method, "gray"), label=METHOD_LABELS[method], capsize=2)
+               yerr=sub["std"], color=method_color(method), label=method_label(method), capsize=2)
     ax.axhline(0, color="k", lw=0.6)
     ax.set(xlabel="task", ylabel=ylabel)
     ax.legend(fontsize=7)
@@ -83,7 +82,7 @@ def plot_ablation(results: pd.DataFrame, path=None):
     table = ablation_table(results)
     fig, ax = plt.subplots(figsize=(6, 3.6))
     ax.bar(table.label, table["mean"], yerr=table["std"], capsize=3,
-           color=[COLORS.get(m, "gray") for m in table.method])
+           color=[method_color(m) for m in table.method])
     ax.set(ylabel="overall RMSE (deg)")
     ax.tick_params(axis="x", labelsize=8)
     return save(fig, path)
@@ -95,11 +94,11 @@ def plot_loss_curves(losses: pd.DataFrame, methods=("baseline", "cl"), path=None
     for method in methods:
         sub = losses[(losses.method == method) & (losses.task == 0)]
         curve = sub.groupby("epoch").loss.mean()
-        a.plot(curve.index, curve.values, color=COLORS[method], label=METHOD_LABELS[method])
+        a.plot(curve.index, curve.values, color=method_color(method), label=method_label(method))
         later = losses[(losses.method == method) & (losses.task > 0)]
         for task, g in later.groupby("task"):
             c = g.groupby(["phase", "epoch"], sort=False).loss.mean().to_numpy()
-            b.plot(np.arange(len(c)), c, lw=0.8, alpha=0.8, color=COLORS[method])
+            b.plot(np.arange(len(c)), c, lw=0.8, alpha=0.8, color=method_color(method))
     a.set(yscale="log", xlabel="epoch", ylabel="loss (deg²)", title="task 0")
     b.set(yscale="log", xlabel="epoch within task", ylabel="loss", title="later tasks")
     a.legend(fontsize=7)

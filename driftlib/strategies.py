@@ -1,79 +1,126 @@
-"""The methods compared in the paper, each a named procedure over a task stream.
+"""What every method shares: the training settings, the task stream, seeds, evaluation.
 
-=================  ==========================================================
-``baseline``       one network, ordinary initialisation, trained on task 0
-                   only (MSE), then used unchanged on every task.
-``tl``             after Thuruthel et al. 2020: the static part trained on
-                   task 0 (dynamic part = ones, frozen) and frozen for good;
-                   the dynamic part trained on each new task alone (MSE).
-``rr_no_adaptive`` ablation: the whole network trained on each new task with
-                   replay and the LwF term, no adaptive phase.
-``cl``             the paper's method ("RR + adaptive training"): on a task
-                   the drift gate flags, the static part is retrained briefly
-                   (dynamic frozen), then the dynamic part is trained with
-                   replay and the LwF term.
-=================  ==========================================================
-
-All but ``baseline`` start from the same base model (:func:`train_base`).
-Every method returns the RMSE matrix ``R[i][j]``: RMSE (deg) on the test
-recording of task j after training on task i, plus per-epoch losses.
+A *method* (:mod:`driftlib.methods`, one object in one registry) runs over a
+stream of tasks - task 0 the base, then one task per restart of the rig -
+and returns a :class:`MethodResult`: the RMSE matrix ``R[i][j]`` (RMSE, deg,
+on the test recording of task j after training on task i), the final
+model's predictions, per-epoch losses, the drift gate's log and the labelled
+samples it consumed on each task.
 
 The defaults are the authors' (``shared/spec/reference-implementation.md``):
 batch 128, Adam lr 1e-3; base 550 epochs; adaptation 850 epochs with weight
 decay 1e-4 on the dynamic optimiser; loss 1 * MSE + 2 * MSE(replay) +
-0.95 * L1(LwF); buffer 200 samples per task; gate threshold 0.0005 V.
+0.95 * L1(LwF); buffer 200 samples per task; gate threshold 0.0005 V over
+the first 200 samples.
 
-The adaptive phase follows the paper's text by default (``variant="paper"``):
-``static_epochs`` of the static part alone on the new signal (MSE, its own
-Adam without weight decay), then ``epochs - static_epochs`` of the dynamic
-part with replay and LwF (its own Adam with weight decay). The authors'
-script (``variant="authors"``) instead trains both parts together with one
-Adam (weight decay on both) and the full loss for the first
-``static_epochs``, then freezes the static part and continues the same
-optimiser on the dynamic part.
+Two models are trained on task 0 once per trial and shared by the methods
+that start from them (:class:`SharedModels`): the paper's **base model**
+(static part trained with the dynamic part set to ones and frozen) and the
+**naive model** (the whole network, ordinary initialisation: the paper's
+baseline). Every random draw of a trial comes from :class:`TrialSeeds`.
+
+Example
+-------
+>>> TrainingConfig(variant="mine")
+Traceback (most recent call last):
+...
+ValueError: TrainingConfig.variant must be 'paper' or 'authors', got 'mine'
+>>> TrialSeeds(0, trial=0).torch("base") != TrialSeeds(0, trial=1).torch("naive")
+True
 """
 from __future__ import annotations
 
-import copy
+import math
 import time
-from dataclasses import dataclass, field, replace
+import zlib
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from .gate import WassersteinGate
-from .network import DriftNet, predict
-from .training import Batches, LossWeights, ReplayBuffer, run_phase
+from .network import DriftNet, channels, predict
+from .training import Batches, LossWeights, run_phase
 
-__all__ = ["TrainingConfig", "Task", "MethodResult", "train_base", "run_method", "METHODS",
-           "rmse_deg", "evaluate", "random_init_rmse"]
+__all__ = ["TrainingConfig", "run_config", "Task", "MethodResult", "TrialSeeds", "SharedModels", "train_base",
+           "train_naive", "run_method", "rmse_deg", "evaluate", "random_init_rmse"]
+
+_INT_FIELDS = {"batch_size": 1, "max_samples": 1, "base_epochs": 0, "baseline_epochs": 0,
+               "adapt_epochs": 0, "static_epochs": 0, "buffer_samples": 1, "gate_window_samples": 1}
 
 
 @dataclass(frozen=True)
 class TrainingConfig:
-    """Every setting of every method, defaults as in the authors' runs."""
+    """Every shared training setting, defaults as in the authors' runs; checked when built."""
 
-    batch_size: int = 128
+    batch_size: int = 128              # samples per minibatch (one sequence each)
     max_samples: int = 1600            # the authors use the first 1600 rows of a file
-    lr: float = 1e-3
+    lr: float = 1e-3                   # Adam's learning rate
     base_epochs: int = 550             # static part on task 0
     baseline_epochs: int = 450         # "a few hundred" (their loss figure spans 450)
     adapt_epochs: int = 850            # per later task, all phases together
     static_epochs: int = 50            # the brief static retraining inside those 850
     weight_decay: float = 1e-4         # dynamic optimiser only (paper); both in "authors"
     loss: LossWeights = field(default_factory=LossWeights)
-    buffer_samples: int = 200          # one cycle per task
-    gate_threshold: float = 0.0005     # V; see driftlib.gate.calibrate_threshold
-    variant: str = "paper"             # "paper" or "authors" (see module docstring)
+    buffer_samples: int = 200          # replay: one cycle per task
+    gate_threshold_v: float = 0.0005   # in the input's unit; see driftlib.gate.calibrate_threshold
+    gate_window_samples: int = 200     # the first cycle of a signal, compared by the gate
+    variant: str = "paper"             # "paper" or "authors" (see driftlib.methods.paper)
     engine: str = "fast"               # "fast" or "plain" (same results, see driftlib.training)
+
+    def __post_init__(self):
+        for name, low in _INT_FIELDS.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f"TrainingConfig.{name} must be an integer >= {low}, got {value!r}")
+        for name in ("lr", "weight_decay", "gate_threshold_v"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 \
+                    or (name == "lr" and value == 0):
+                rule = "> 0" if name == "lr" else ">= 0"
+                raise ValueError(f"TrainingConfig.{name} must be a finite number {rule}, got {value!r}")
+        if self.static_epochs > self.adapt_epochs:
+            raise ValueError(f"TrainingConfig.static_epochs ({self.static_epochs}) must not exceed "
+                             f"adapt_epochs ({self.adapt_epochs})")
+        if self.variant not in ("paper", "authors"):
+            raise ValueError(f"TrainingConfig.variant must be 'paper' or 'authors', got {self.variant!r}")
+        if self.engine not in ("plain", "fast"):
+            raise ValueError(f"TrainingConfig.engine must be 'plain' or 'fast', got {self.engine!r}")
 
     def smoke(self) -> "TrainingConfig":
         """Tiny epoch counts, for tests and ``--smoke`` runs."""
         return replace(self, base_epochs=4, baseline_epochs=4, adapt_epochs=6, static_epochs=2)
 
+    def with_epochs(self, **epochs) -> "TrainingConfig":
+        """A copy with some epoch counts changed (``None`` keeps a count)."""
+        names = {f.name for f in fields(self) if f.name.endswith("_epochs")}
+        unknown = set(epochs) - names
+        if unknown:
+            raise ValueError(f"unknown epoch settings {sorted(unknown)}; expected some of {sorted(names)}")
+        return replace(self, **{k: v for k, v in epochs.items() if v is not None})
+
+
+def run_config(study, smoke: bool = False, gate_threshold_v="0.0005", **epochs) -> TrainingConfig:
+    """The training settings of a notebook run: the paper's, or tiny ones when ``smoke``.
+
+    ``epochs`` overrides epoch counts (``base_epochs=...``; ``None`` keeps
+    one); ``gate_threshold_v`` is a number in the input's unit or
+    ``"calibrated"`` (:func:`driftlib.gate.calibrate_threshold` on ``study``).
+    """
+    from .gate import resolve_threshold
+
+    config = (TrainingConfig().smoke() if smoke else TrainingConfig()).with_epochs(**epochs)
+    cols = list(study.meta.input_columns)
+    signals = {e: study.train[e][cols[0] if len(cols) == 1 else cols].to_numpy()
+               for e in study.meta.experiments}
+    threshold = resolve_threshold(gate_threshold_v, signals, config.gate_window_samples)
+    return replace(config, gate_threshold_v=threshold)
+
 
 @dataclass
 class Task:
-    """One experiment as a task: training and test recordings (voltage, angle)."""
+    """One experiment as a task: training and test recordings (voltage, angle).
+
+    Voltages are (T,) for one sensor channel, (T, C) for several.
+    """
 
     experiment: str
     train_voltage_v: np.ndarray
@@ -84,10 +131,17 @@ class Task:
     @classmethod
     def from_study(cls, study, max_samples: int = 1600) -> list["Task"]:
         """Tasks in the study's task order (base first), first ``max_samples`` rows."""
-        return [cls(e, study.train[e]["voltage_v"].to_numpy()[:max_samples],
-                    study.train[e]["angle_deg"].to_numpy()[:max_samples],
-                    study.test[e]["voltage_v"].to_numpy()[:max_samples],
-                    study.test[e]["angle_deg"].to_numpy()[:max_samples]) for e in study.tasks()]
+        cols = list(study.meta.input_columns)
+        cols = cols[0] if len(cols) == 1 else cols
+
+        def rec(frame):
+            return frame[cols].to_numpy()[:max_samples], frame["angle_deg"].to_numpy()[:max_samples]
+
+        return [cls(e, *rec(study.train[e]), *rec(study.test[e])) for e in study.tasks()]
+
+    @property
+    def input_channels(self) -> int:
+        return channels(self.train_voltage_v)
 
 
 @dataclass
@@ -100,6 +154,30 @@ class MethodResult:
     losses: list = field(default_factory=list)   # (task, phase, epoch, loss)
     gate: list = field(default_factory=list)     # (task, trained?, distances)
     train_seconds: list = field(default_factory=list)
+    labelled: list = field(default_factory=list)  # labelled samples consumed per task
+
+
+class TrialSeeds:
+    """Every seed of one trial, drawn from ``numpy.random.SeedSequence([seed, trial, purpose])``.
+
+    Each purpose (``"base"``, ``"naive"``, ``"random_init"``, a method's own
+    name) gets its own independent stream, so no two trials and no two
+    models of a trial share an initialisation.
+    """
+
+    def __init__(self, seed: int, trial: int = 0):
+        self.seed, self.trial = int(seed), int(trial)
+
+    def sequence(self, purpose: str) -> np.random.SeedSequence:
+        return np.random.SeedSequence([self.seed, self.trial, zlib.crc32(purpose.encode())])
+
+    def torch(self, purpose: str) -> int:
+        """A torch seed (0 <= s < 2**63) for ``purpose``."""
+        hi, lo = self.sequence(purpose).generate_state(2, np.uint32)
+        return int((int(hi) << 31) ^ int(lo))
+
+    def rng(self, purpose: str) -> np.random.Generator:
+        return np.random.default_rng(self.sequence(purpose))
 
 
 def rmse_deg(pred, truth) -> float:
@@ -113,117 +191,91 @@ def evaluate(net, tasks: list[Task]) -> np.ndarray:
     return np.array([rmse_deg(predict(net, t.test_voltage_v), t.test_angle_deg) for t in tasks])
 
 
-def _logger(losses, task, phase):
+def epoch_logger(losses, task, phase):
+    """An ``on_epoch`` callback appending ``(task, phase, epoch, loss)`` to ``losses``."""
     return lambda epoch, loss: losses.append((task, phase, epoch, loss))
 
 
 def train_base(task: Task, config: TrainingConfig, seed: int, losses: list | None = None) -> DriftNet:
     """Base training: dynamic part = ones and frozen; static part trained on task 0 (MSE)."""
-    net = DriftNet.create(seed)
+    net = DriftNet.create(seed, task.input_channels)
     net.dynamic.set_to_ones()
     run_phase(net, Batches(task.train_voltage_v, task.train_angle_deg, config.batch_size),
               epochs=config.base_epochs, train="static", optimizer_args={"lr": config.lr},
               weights=LossWeights(1.0, 0.0, 0.0), engine=config.engine,
-              on_epoch=_logger(losses, 0, "base") if losses is not None else None)
+              on_epoch=epoch_logger(losses, 0, "base") if losses is not None else None)
     return net
 
 
-def _adapt_cl(net, batches, replay, previous, config, losses, t):
-    cfg, dyn_args = config, {"lr": config.lr, "weight_decay": config.weight_decay}
-    if cfg.variant == "paper":
-        run_phase(net, batches, epochs=cfg.static_epochs, train="static",
-                  optimizer_args={"lr": cfg.lr}, weights=LossWeights(1.0, 0.0, 0.0),
-                  engine=cfg.engine, on_epoch=_logger(losses, t, "static"))
-        run_phase(net, batches, epochs=cfg.adapt_epochs - cfg.static_epochs, train="dynamic",
-                  optimizer_args=dyn_args, weights=cfg.loss, replay=replay, previous=previous,
-                  engine=cfg.engine, on_epoch=_logger(losses, t, "dynamic"))
-    elif cfg.variant == "authors":
-        opt = run_phase(net, batches, epochs=cfg.static_epochs, train="all", optimizer_args=dyn_args,
-                        weights=cfg.loss, replay=replay, previous=previous, engine=cfg.engine,
-                        on_epoch=_logger(losses, t, "both"))
-        run_phase(net, batches, epochs=cfg.adapt_epochs - cfg.static_epochs, train="dynamic",
-                  optimizer=opt, weights=cfg.loss, replay=replay, previous=previous,
-                  engine=cfg.engine, on_epoch=_logger(losses, t, "dynamic"))
-    else:
-        raise ValueError(f"variant must be 'paper' or 'authors', got {cfg.variant!r}")
-
-
-def _adapt_rr(net, batches, replay, previous, config, losses, t):
-    run_phase(net, batches, epochs=config.adapt_epochs, train="all",
-              optimizer_args={"lr": config.lr, "weight_decay": config.weight_decay},
-              weights=config.loss, replay=replay, previous=previous, engine=config.engine,
-              on_epoch=_logger(losses, t, "all"))
-
-
-def _adapt_tl(net, batches, replay, previous, config, losses, t):
-    run_phase(net, batches, epochs=config.adapt_epochs, train="dynamic",
-              optimizer_args={"lr": config.lr, "weight_decay": config.weight_decay},
+def train_naive(task: Task, config: TrainingConfig, seed: int, losses: list | None = None) -> DriftNet:
+    """The paper's baseline: the whole network, ordinary initialisation, trained on task 0 (MSE)."""
+    net = DriftNet.create(seed, task.input_channels)
+    run_phase(net, Batches(task.train_voltage_v, task.train_angle_deg, config.batch_size),
+              epochs=config.baseline_epochs, train="all", optimizer_args={"lr": config.lr},
               weights=LossWeights(1.0, 0.0, 0.0), engine=config.engine,
-              on_epoch=_logger(losses, t, "dynamic"))
+              on_epoch=epoch_logger(losses, 0, "baseline") if losses is not None else None)
+    return net
 
 
-_ADAPT = {"cl": _adapt_cl, "rr_no_adaptive": _adapt_rr, "tl": _adapt_tl}
-METHODS = ("baseline", "tl", "rr_no_adaptive", "cl")
+class SharedModels:
+    """The models trained on task 0 once per trial: ``base()`` and ``naive()``, on first use.
 
-
-def run_method(method: str, tasks: list[Task], config: TrainingConfig, seed: int,
-               base: DriftNet | None = None, progress=None) -> MethodResult:
-    """Run ``method`` over ``tasks`` (task 0 first); evaluate every task after each task.
-
-    ``base`` is a trained base model to start from (copied, not changed); it
-    is trained here when None. ``progress(message)`` is called once per task.
+    ``losses[name]`` and ``seconds[name]`` hold each one's training log and time.
     """
-    say = progress or (lambda message: None)
-    losses, gate_log, seconds = [], [], []
-    n = len(tasks)
-    matrix = np.zeros((n, n))
-    start = time.perf_counter()
-    if method == "baseline":
-        net = DriftNet.create(seed + 1)
-        run_phase(net, Batches(tasks[0].train_voltage_v, tasks[0].train_angle_deg, config.batch_size),
-                  epochs=config.baseline_epochs, train="all", optimizer_args={"lr": config.lr},
-                  weights=LossWeights(1.0, 0.0, 0.0), engine=config.engine,
-                  on_epoch=_logger(losses, 0, "baseline"))
-        seconds.append(time.perf_counter() - start)
-        matrix[:] = evaluate(net, tasks)  # never trained again: every row is the same
-        say(f"{method}: task 0 trained in {seconds[0]:.1f} s")
-        return MethodResult(method, matrix, [predict(net, t.test_voltage_v) for t in tasks],
-                            losses, gate_log, seconds)
-    if method not in _ADAPT:
-        raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
-    net = copy.deepcopy(base) if base is not None else train_base(tasks[0], config, seed, losses)
-    seconds.append(time.perf_counter() - start if base is None else 0.0)
-    matrix[0] = evaluate(net, tasks)
-    use_memory = method in ("cl", "rr_no_adaptive")
-    buffer = ReplayBuffer(config.buffer_samples, config.batch_size)
-    gate = WassersteinGate(config.gate_threshold, config.buffer_samples)
-    buffer.add(tasks[0].train_voltage_v, tasks[0].train_angle_deg)
-    gate.remember(tasks[0].train_voltage_v)
-    for t in range(1, n):
-        task = tasks[t]
-        start = time.perf_counter()
-        trained = True
-        if use_memory:
-            decision = gate.update(task.train_voltage_v)
-            gate_log.append((t, decision.drift_detected, decision.distances))
-            trained = decision.drift_detected
-        if trained:
-            previous = copy.deepcopy(net) if use_memory else None
-            batches = Batches(task.train_voltage_v, task.train_angle_deg, config.batch_size)
-            _ADAPT[method](net, batches, buffer.batches() if use_memory else None, previous,
-                           config, losses, t)
-            if use_memory:
-                buffer.add(task.train_voltage_v, task.train_angle_deg)
-                gate.remember(task.train_voltage_v)
-        seconds.append(time.perf_counter() - start)
-        matrix[t] = evaluate(net, tasks)
-        say(f"{method}: task {t} {'trained' if trained else 'skipped by the gate'} "
-            f"in {seconds[-1]:.1f} s, RMSE on it {matrix[t, t]:.2f} deg")
-    return MethodResult(method, matrix, [predict(net, t.test_voltage_v) for t in tasks],
-                        losses, gate_log, seconds)
+
+    def __init__(self, tasks: list[Task], config: TrainingConfig, seeds: TrialSeeds,
+                 base: DriftNet | None = None):
+        self.tasks, self.config, self.seeds = tasks, config, seeds
+        self._models = {} if base is None else {"base": base}
+        self.losses = {"base": []}
+        self.seconds = {"base": 0.0}
+
+    def _get(self, name, trainer):
+        if name not in self._models:
+            start = time.perf_counter()
+            self.losses[name] = []
+            self._models[name] = trainer(self.tasks[0], self.config, self.seeds.torch(name),
+                                         self.losses[name])
+            self.seconds[name] = time.perf_counter() - start
+        return self._models[name]
+
+    def base(self) -> DriftNet:
+        """The paper's base model (static part trained, dynamic part = ones)."""
+        return self._get("base", train_base)
+
+    def naive(self) -> DriftNet:
+        """The naive model (the paper's baseline)."""
+        return self._get("naive", train_naive)
 
 
-def random_init_rmse(tasks: list[Task], seed: int) -> np.ndarray:
+def run_method(method, tasks: list[Task], config: TrainingConfig, seed: int, trial: int = 0,
+               base: DriftNet | None = None, progress=None, shared: SharedModels | None = None
+               ) -> MethodResult:
+    """Run a registered method (name or object) over ``tasks``; evaluate every task after each.
+
+    ``base`` is a trained base model to start from (copied, not changed);
+    ``shared`` the trial's shared models (made here when None).
+    ``progress(message)`` is called once per task.
+
+    Example
+    -------
+    >>> from driftlib.twin import SCENARIOS, simulate_study
+    >>> import tempfile
+    >>> from driftlib.study import load_study
+    >>> folder = tempfile.mkdtemp()
+    >>> _ = simulate_study(SCENARIOS["small"], seed=7, out=folder)
+    >>> tasks = Task.from_study(load_study(folder))
+    >>> res = run_method("rezero", tasks, TrainingConfig().smoke(), seed=0)
+    >>> res.rmse_matrix.shape, res.labelled[1:]
+    ((3, 3), [0, 0])
+    """
+    from .methods import get_method
+
+    m = get_method(method) if isinstance(method, str) else method
+    shared = shared or SharedModels(tasks, config, TrialSeeds(seed, trial), base=base)
+    return m.run(tasks, config, shared, progress or (lambda message: None))
+
+
+def random_init_rmse(tasks: list[Task], seeds: TrialSeeds) -> np.ndarray:
     """RMSE of an untrained network on every task: the reference a'_j of FWT."""
-    return evaluate(DriftNet.create(seed + 2), tasks)
-
+    return evaluate(DriftNet.create(seeds.torch("random_init"), tasks[0].input_channels), tasks)

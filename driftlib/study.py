@@ -8,6 +8,10 @@ columns, in the order the authors of the paper recorded them (see
     train/<id>.txt      one training recording per experiment
     test/<id>.txt       one test recording per experiment (same ids)
 
+A sensor of several channels (``StudyMeta.input_columns``) appends its
+further channels as columns 8, 9, ... after the seven; the model reads the
+columns ``input_columns`` names, in that order.
+
 Every reader error is a :class:`StudyFormatError` naming the file, the line
 and the column (1-based, as an editor shows them) and what was expected.
 
@@ -89,6 +93,10 @@ class StudyMeta:
     source : ``"recorded"`` (a real rig) or ``"simulated"`` (the twin).
     units : unit of every column.
     twin : for simulated studies, every twin parameter and the seed.
+    input_columns : the model's input channels; ``voltage_v`` is column 4,
+        any other name is an extra column appended after the seven.
+    provenance : for imported studies, the source files and every assumption
+        the importer made (sample rate, volts per count, rows removed).
     """
 
     experiments: list[str]
@@ -99,6 +107,12 @@ class StudyMeta:
     units: dict = field(default_factory=lambda: dict(UNITS))
     twin: dict | None = None
     notes: str = ""
+    input_columns: list = field(default_factory=lambda: ["voltage_v"])
+    provenance: dict | None = None
+
+    def extra_columns(self) -> list[str]:
+        """Input channels stored after the seven standard columns, in file order."""
+        return [c for c in self.input_columns if c not in COLUMNS]
 
     def task_order(self) -> list[str]:
         """Experiment ids with the base first (task 0), the rest in acquisition order."""
@@ -130,13 +144,15 @@ class Study:
         return self.meta.task_order()
 
 
-def read_experiment(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES) -> pd.DataFrame:
+def read_experiment(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES,
+                    extra_columns=()) -> pd.DataFrame:
     """Read one headerless 7-column experiment file into a DataFrame.
 
-    Every row must have seven finite numbers and the time column must
-    increase strictly. The first problem found raises
-    :class:`StudyFormatError` with file, line and column.
+    Every row must have seven finite numbers (plus one per name in
+    ``extra_columns``) and the time column must increase strictly. The first
+    problem found raises :class:`StudyFormatError` with file, line and column.
     """
+    names = list(COLUMNS) + list(extra_columns)
     path = Path(path)
     if not path.is_file():
         raise StudyFormatError("experiment file is missing", path)
@@ -150,11 +166,12 @@ def read_experiment(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES) ->
         if not line.strip():
             if number == len(lines):
                 continue  # a trailing blank line is harmless
-            raise StudyFormatError("blank line; expected 7 comma-separated numbers", path, number)
+            raise StudyFormatError(f"blank line; expected {len(names)} comma-separated numbers",
+                                   path, number)
         cells = line.split(",")
-        if len(cells) != len(COLUMNS):
+        if len(cells) != len(names):
             raise StudyFormatError(
-                f"expected {len(COLUMNS)} comma-separated columns, found {len(cells)}", path, number)
+                f"expected {len(names)} comma-separated columns, found {len(cells)}", path, number)
         values = []
         for col, cell in enumerate(cells, start=1):
             try:
@@ -175,30 +192,33 @@ def read_experiment(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES) ->
     if len(rows) < min_samples:
         raise StudyFormatError(f"too few samples: {len(rows)} rows, expected at least "
                                f"{min_samples}", path)
-    return pd.DataFrame(np.array(rows, dtype=float), columns=list(COLUMNS))
+    return pd.DataFrame(np.array(rows, dtype=float), columns=names)
 
 
 def write_experiment(frame: pd.DataFrame, path: str | Path) -> None:
     """Write one experiment in the headerless 7-column format.
 
-    Values are written as Python's shortest round-trip representation, so
-    reading the file back gives identical floats.
+    Columns of ``frame`` beyond the seven (extra input channels) follow them
+    in ``frame``'s order. Values are written as Python's shortest round-trip
+    representation, so reading the file back gives identical floats.
     """
     missing = [c for c in COLUMNS if c not in frame.columns]
     if missing:
         raise ValueError(f"frame lacks the columns {missing}; expected {list(COLUMNS)}")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    values = frame[list(COLUMNS)].to_numpy(dtype=float).tolist()
+    extra = [c for c in frame.columns if c not in COLUMNS]
+    values = frame[list(COLUMNS) + extra].to_numpy(dtype=float).tolist()
     with path.open("w") as fh:
         for row in values:
-            fh.write(format_row(row))
+            fh.write(format_row(row, len(COLUMNS) + len(extra)))
 
 
-def format_row(values) -> str:
-    """One line of an experiment file: seven floats, shortest round-trip form, newline."""
-    if len(values) != len(COLUMNS):
-        raise ValueError(f"expected {len(COLUMNS)} values ({', '.join(COLUMNS)}), got {len(values)}")
+def format_row(values, n_columns: int = len(COLUMNS)) -> str:
+    """One line of an experiment file: the floats in shortest round-trip form, newline."""
+    if len(values) != n_columns:
+        raise ValueError(f"expected {n_columns} values ({', '.join(COLUMNS)}, then any extra "
+                         f"channels), got {len(values)}")
     return ",".join(repr(float(v)) for v in values) + "\n"
 
 
@@ -229,6 +249,15 @@ def _read_meta(root: Path) -> StudyMeta:
                                meta_path)
     meta = StudyMeta(**raw)
     meta.experiments = [str(e) for e in meta.experiments]
+    if not isinstance(meta.input_columns, list) or not meta.input_columns \
+            or not all(isinstance(c, str) for c in meta.input_columns) \
+            or len(set(meta.input_columns)) != len(meta.input_columns):
+        raise StudyFormatError(f'"input_columns" must be a non-empty list of distinct column names, '
+                               f"got {meta.input_columns!r}", meta_path)
+    bad = [c for c in meta.input_columns if c in COLUMNS and c != "voltage_v"]
+    if bad:
+        raise StudyFormatError(f'"input_columns" names {bad}, which are not sensor channels; '
+                               'expected "voltage_v" and names of extra columns', meta_path)
     if meta.base is not None:
         meta.base = str(meta.base)
         if meta.base not in meta.experiments:
@@ -275,8 +304,9 @@ def load_study(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES) -> Stud
     if len(meta.experiments) < 2:
         raise StudyFormatError(f"a study needs at least 2 experiments, found {len(meta.experiments)}",
                                root)
-    train = {e: read_experiment(root / "train" / f"{e}.txt", min_samples) for e in meta.experiments}
-    test = {e: read_experiment(root / "test" / f"{e}.txt", min_samples) for e in meta.experiments}
+    extra_cols = meta.extra_columns()
+    train = {e: read_experiment(root / "train" / f"{e}.txt", min_samples, extra_cols) for e in meta.experiments}
+    test = {e: read_experiment(root / "test" / f"{e}.txt", min_samples, extra_cols) for e in meta.experiments}
     return Study(meta=meta, train=train, test=test, path=root)
 
 

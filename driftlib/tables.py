@@ -19,8 +19,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-__all__ = ["PAPER_TABLE1", "METHOD_LABELS", "mean_std", "table1", "rmse_matrices",
-           "transfer_table", "ablation_table", "write_table1"]
+from .methods import method_label, method_names
+
+__all__ = ["PAPER_TABLE1", "mean_std", "table1", "rmse_matrices", "transfer_table",
+           "ablation_table", "write_table1", "write_table", "registry_order", "methods_in"]
 
 #: Table I of the paper: RMSE (deg), mean and std over 5 runs, Exp0..Exp8.
 PAPER_TABLE1 = {
@@ -31,8 +33,24 @@ PAPER_TABLE1 = {
     "cl": [(6.43, 2.02), (3.48, 1.85), (3.045, 4.31), (2.48, 1.90), (2.86, 1.83),
            (3.59, 1.52), (2.96, 2.28), (2.62, 1.66), (2.07, 2.03)],
 }
-METHOD_LABELS = {"baseline": "Baseline", "tl": "TL", "rr_no_adaptive": "RR - adaptive",
-                 "cl": "CL (RR + adaptive)", "random_init": "random init"}
+
+
+def registry_order(names) -> list:
+    """``names`` sorted as the registry lists methods (unregistered ones last, by name)."""
+    order = {m: i for i, m in enumerate(method_names())}
+    return sorted(set(names), key=lambda m: (order.get(m, len(order)), m))
+
+
+def methods_in(results: pd.DataFrame, trained_after_base: bool = False) -> list:
+    """The methods of a results table in registry order; optionally only those that learn after task 0.
+
+    "Learn after task 0" is measured: the method consumed labelled samples of a later task.
+    """
+    methods = set(results.method) - {"random_init"}
+    if trained_after_base:
+        used = results[(results.metric == "labelled_samples") & (results.task > 0) & (results.value > 0)]
+        methods &= set(used.method)
+    return registry_order(methods)
 
 
 def mean_std(results: pd.DataFrame, metric: str) -> pd.DataFrame:
@@ -54,13 +72,13 @@ def table1(results: pd.DataFrame, methods=("baseline", "tl", "cl")) -> pd.DataFr
         sub = stats[stats.method == method].set_index("task")
         if sub.empty:
             continue
-        row = {"model": f"{METHOD_LABELS[method]} (driftlib)"}
+        row = {"model": f"{method_label(method)} (driftlib)"}
         row.update({f"Exp{j}": _fmt(sub.loc[j, "mean"], sub.loc[j, "std"]) for j in range(n_tasks)})
         row["mean"] = f"{sub['mean'].mean():.2f}"
         rows.append(row)
         if method in PAPER_TABLE1 and n_tasks == len(PAPER_TABLE1[method]):
             paper = PAPER_TABLE1[method]
-            prow = {"model": f"{METHOD_LABELS[method]} (paper)"}
+            prow = {"model": f"{method_label(method)} (paper)"}
             prow.update({f"Exp{j}": _fmt(*paper[j]) for j in range(n_tasks)})
             prow["mean"] = f"{np.mean([m for m, _ in paper]):.2f}"
             rows.append(prow)
@@ -88,23 +106,28 @@ def ablation_table(results: pd.DataFrame) -> pd.DataFrame:
     sel = results[(results.metric == "rmse") & (results.method != "random_init")]
     per_trial = sel.groupby(["method", "trial"]).value.mean().reset_index()
     table = per_trial.groupby("method").value.agg(["mean", "std"]).reset_index()
-    table["label"] = table.method.map(METHOD_LABELS)
-    order = {m: i for i, m in enumerate(["baseline", "tl", "rr_no_adaptive", "cl"])}
+    table["label"] = table.method.map(method_label)
+    order = {m: i for i, m in enumerate(registry_order(table.method))}
     return table.sort_values("method", key=lambda s: s.map(order)).reset_index(drop=True)
+
+
+def write_table(table: pd.DataFrame, tables_dir: str | Path, name: str) -> None:
+    """``table`` as ``<name>.csv``, ``<name>.md`` and ``<name>.tex`` under ``tables_dir``."""
+    out = Path(tables_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out / f"{name}.csv", index=False)
+    header = "| " + " | ".join(map(str, table.columns)) + " |\n|" + "---|" * len(table.columns) + "\n"
+    body = "".join("| " + " | ".join(str(v) for v in row) + " |\n" for row in table.itertuples(index=False))
+    (out / f"{name}.md").write_text(header + body)
+    cols = "l" + "c" * (len(table.columns) - 1)
+    tex = [r"\begin{tabular}{" + cols + "}", r"\hline",
+           " & ".join(str(c).replace("_", r"\_") for c in table.columns) + r" \\", r"\hline"]
+    tex += [" & ".join(str(v).replace("±", r"$\pm$").replace("_", r"\_") for v in row) + r" \\"
+            for row in table.itertuples(index=False)]
+    tex += [r"\hline", r"\end{tabular}"]
+    (out / f"{name}.tex").write_text("\n".join(tex) + "\n")
 
 
 def write_table1(table: pd.DataFrame, tables_dir: str | Path) -> None:
     """Table I as ``table1.csv``, ``table1.md`` and ``table1.tex``."""
-    out = Path(tables_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(out / "table1.csv", index=False)
-    header = "| " + " | ".join(table.columns) + " |\n|" + "---|" * len(table.columns) + "\n"
-    body = "".join("| " + " | ".join(str(v) for v in row) + " |\n" for row in table.itertuples(index=False))
-    (out / "table1.md").write_text(header + body)
-    cols = "l" + "c" * (len(table.columns) - 1)
-    tex = [r"\begin{tabular}{" + cols + "}", r"\hline",
-           " & ".join(table.columns) + r" \\", r"\hline"]
-    tex += [" & ".join(str(v).replace("±", r"$\pm$") for v in row) + r" \\"
-            for row in table.itertuples(index=False)]
-    tex += [r"\hline", r"\end{tabular}"]
-    (out / "table1.tex").write_text("\n".join(tex) + "\n")
+    write_table(table, tables_dir, "table1")

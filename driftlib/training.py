@@ -33,7 +33,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .network import DriftNet
+from .network import DriftNet, as_input
 
 __all__ = ["LossWeights", "Batches", "ReplayBuffer", "run_phase", "FlatAdam"]
 
@@ -48,16 +48,28 @@ class LossWeights:
 
 
 class Batches:
-    """A recording cut into consecutive minibatches of ``batch_size`` samples."""
+    """A recording cut into consecutive minibatches of ``batch_size`` samples.
+
+    ``voltage_v`` is (T,) or (T, C); several recordings can be joined with
+    :meth:`concat` (batches never straddle two recordings).
+    """
 
     def __init__(self, voltage_v, angle_deg, batch_size: int = 128):
-        x = torch.as_tensor(np.asarray(voltage_v, np.float32)).reshape(-1, 1)
+        x = as_input(voltage_v)
         y = torch.as_tensor(np.asarray(angle_deg, np.float32)).reshape(-1, 1)
-        self.x = list(torch.split(x, batch_size))  # each (<=128, 1): one sequence
+        self.x = list(torch.split(x, batch_size))  # each (<=128, C): one sequence
         self.y = list(torch.split(y, batch_size))
 
     def __len__(self):
         return len(self.x)
+
+    @classmethod
+    def concat(cls, parts: list["Batches"]) -> "Batches":
+        """The minibatches of several recordings, one after the other."""
+        out = cls.__new__(cls)
+        out.x = [x for p in parts for x in p.x]
+        out.y = [y for p in parts for y in p.y]
+        return out
 
 
 class ReplayBuffer:
@@ -91,7 +103,7 @@ def _l1(a, b):
 
 
 def _autograd_phase(net, current, replay, previous, epochs, optimizer, weights, on_epoch,
-                    previous_out=None):
+                    previous_out=None, penalty=None):
     """The plain loop; with ``previous_out`` the previous model's outputs are not recomputed."""
     replay_cycle = itertools.cycle(range(len(replay))) if replay is not None else None
     for epoch in range(epochs):
@@ -108,6 +120,8 @@ def _autograd_phase(net, current, replay, previous, epochs, optimizer, weights, 
                 with torch.no_grad():
                     target = previous(x)
                 loss = loss + weights.lwf * _l1(out, target)
+            if penalty is not None:
+                loss = loss + penalty(net)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -240,7 +254,7 @@ def _fast_dynamic_phase(net, current, replay, previous_out, epochs, optimizer_ar
 def run_phase(net: DriftNet, current: Batches, *, epochs: int, train: str, optimizer=None,
               optimizer_args: dict | None = None, weights: LossWeights = LossWeights(),
               replay: Batches | None = None, previous: nn.Module | None = None,
-              engine: str = "fast", on_epoch=None):
+              engine: str = "fast", on_epoch=None, penalty=None):
     """Run one training phase; return the optimizer to continue with (if any).
 
     train : ``"static"``, ``"dynamic"`` or ``"all"`` - the parts updated.
@@ -249,6 +263,8 @@ def run_phase(net: DriftNet, current: Batches, *, epochs: int, train: str, optim
         the fast engine continues that optimizer's Adam moments.
     replay, previous : replay batches and the frozen previous model, or None
         to leave out the replay or the LwF term.
+    penalty : ``penalty(net) -> scalar tensor`` added to every step's loss
+        (e.g. EWC's quadratic anchor); such a phase always runs the autograd loop.
     """
     if engine not in ("plain", "fast"):
         raise ValueError(f"engine must be 'plain' or 'fast', got {engine!r}")
@@ -260,7 +276,7 @@ def run_phase(net: DriftNet, current: Batches, *, epochs: int, train: str, optim
             p.requires_grad_(False)
     args = dict(optimizer_args or {"lr": 1e-3})
     trainable = [p for p in net.parameters() if p.requires_grad]
-    if engine == "fast" and train == "dynamic":
+    if engine == "fast" and train == "dynamic" and penalty is None:
         dyn_params = list(net.dynamic.parameters())
         state = _adam_state(optimizer, dyn_params)
         if optimizer is not None:
@@ -280,5 +296,6 @@ def run_phase(net: DriftNet, current: Batches, *, epochs: int, train: str, optim
     if engine == "fast" and previous is not None:
         with torch.no_grad():
             previous_out = [previous(x) for x in current.x]
-    _autograd_phase(net, current, replay, previous, epochs, optimizer, weights, on_epoch, previous_out)
+    _autograd_phase(net, current, replay, previous, epochs, optimizer, weights, on_epoch, previous_out,
+                    penalty)
     return optimizer

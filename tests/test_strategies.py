@@ -1,13 +1,16 @@
-"""Contract tests over every strategy, and the drift gate inside the stream."""
+"""Contract tests over every registered method, the registry, and the drift gate inside the stream."""
 import dataclasses
 from dataclasses import replace
 
 import numpy as np
+import pandas as pd
 import pytest
 
-from driftlib import strategies
+from driftlib import strategies, tables
 from driftlib.benchmark import GridConfig, configure_torch, run_grid
-from driftlib.strategies import METHODS, Task, TrainingConfig, run_method
+from driftlib.methods import (PAPER_METHODS, ContinualMethod, get_method, method_names, register,
+                              registered, resolve, unregister)
+from driftlib.strategies import SharedModels, Task, TrainingConfig, TrialSeeds, run_method
 from driftlib.study import load_study
 
 TINY = TrainingConfig().smoke()
@@ -19,7 +22,7 @@ def tasks(small_study):
     return Task.from_study(load_study(small_study))
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", method_names())
 def test_same_seed_same_numbers_other_seed_other_numbers(tasks, method):
     a = run_method(method, tasks, TINY, seed=5)
     b = run_method(method, tasks, TINY, seed=5)
@@ -27,15 +30,50 @@ def test_same_seed_same_numbers_other_seed_other_numbers(tasks, method):
     np.testing.assert_array_equal(a.rmse_matrix, b.rmse_matrix)
     assert not np.array_equal(a.rmse_matrix, c.rmse_matrix)
     assert a.rmse_matrix.shape == (len(tasks), len(tasks)) and np.isfinite(a.rmse_matrix).all()
+    assert len(a.train_seconds) == len(a.labelled) == len(tasks)
 
 
-def test_configs_are_frozen_and_documented():
+@pytest.mark.parametrize("method", registered(), ids=lambda m: m.name)
+def test_every_method_is_documented_and_keeps_its_label_budget(tasks, method):
+    assert type(method).__doc__.strip() and method.source and method.label and method.color
+    budget = method.labelled_samples_per_session(TINY)
+    res = method.run(tasks, TINY, SharedModels(tasks, TINY, TrialSeeds(0)), lambda m: None)
+    assert all(0 <= n <= budget for n in res.labelled[1:]), (res.labelled, budget)
+    if dataclasses.is_dataclass(method):
+        assert type(method).__dataclass_params__.frozen
+
+
+def test_label_free_methods_use_no_labels_of_a_new_session(tasks):
+    for name in ("baseline", "rezero", "ot_map"):
+        assert get_method(name).labelled_samples_per_session(TINY) == 0
+    poisoned = [tasks[0]] + [replace(t, train_angle_deg=np.full_like(t.train_angle_deg, np.nan),
+                                     test_angle_deg=t.test_angle_deg) for t in tasks[1:]]
+    for name in ("rezero", "ot_map"):
+        clean = run_method(name, tasks, TINY, seed=1)
+        blind = run_method(name, poisoned, TINY, seed=1)
+        np.testing.assert_array_equal(clean.rmse_matrix, blind.rmse_matrix)
+
+
+def test_trial_seeds_give_every_model_its_own_initialisation():
+    seeds = [TrialSeeds(0, t).torch(p) for t in range(5) for p in ("base", "naive", "random_init")]
+    assert len(set(seeds)) == len(seeds)
+    assert TrialSeeds(3, 1).torch("base") == TrialSeeds(3, 1).torch("base")
+
+
+def test_configs_are_frozen_documented_and_validated():
     for cls in (TrainingConfig, GridConfig):
         assert cls.__dataclass_params__.frozen and cls.__doc__
         for f in dataclasses.fields(cls):
             assert f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
-    for name in ("run_method", "train_base", "evaluate", "random_init_rmse"):
+    for name in ("run_method", "train_base", "train_naive", "evaluate", "random_init_rmse"):
         assert getattr(strategies, name).__doc__
+    bad = {"variant": "mine", "engine": "turbo", "gate_threshold_v": -1.0, "gate_window_samples": 0,
+           "batch_size": 0, "adapt_epochs": 2.5, "lr": float("nan"), "static_epochs": 10_000}
+    for name, value in bad.items():
+        with pytest.raises(ValueError, match=f"TrainingConfig.{name}"):
+            TrainingConfig(**{name: value})
+    with pytest.raises(ValueError, match="unknown method 'magic'"):
+        GridConfig(methods=("tl", "magic"))
 
 
 def test_baseline_is_never_trained_after_task_0(tasks):
@@ -51,31 +89,77 @@ def test_tl_keeps_the_static_part_frozen(tasks):
     assert all((x == y).all() for x, y in zip(before, after))
 
 
+def test_finetune_and_ewc_start_from_the_base_and_differ_by_the_penalty(tasks):
+    from driftlib.methods.ewc import EWC
+
+    shared = SharedModels(tasks, TINY, TrialSeeds(4))
+    plain = get_method("finetune").run(tasks, TINY, shared, lambda m: None)
+    unpenalised = EWC(penalty_weight=0.0).run(tasks, TINY, shared, lambda m: None)
+    penalised = EWC(penalty_weight=1e6).run(tasks, TINY, shared, lambda m: None)
+    np.testing.assert_allclose(unpenalised.rmse_matrix, plain.rmse_matrix, rtol=1e-6)
+    # A huge penalty holds the network at the base model: its rows barely move.
+    assert np.abs(penalised.rmse_matrix[-1] - penalised.rmse_matrix[0]).max() < \
+        np.abs(plain.rmse_matrix[-1] - plain.rmse_matrix[0]).max()
+
+
 def test_gate_skips_a_task_it_already_knows(tasks):
     repeated = [tasks[0], tasks[1], tasks[1]]
     res = run_method("cl", repeated, TINY, seed=3)
     (t1, trained1, _), (t2, trained2, d2) = res.gate
-    assert trained1 and not trained2 and min(d2) == 0.0
+    assert trained1 and not trained2 and min(d2) == 0.0 and res.labelled[2] == 0
     np.testing.assert_array_equal(res.rmse_matrix[2], res.rmse_matrix[1])
 
 
 def test_huge_threshold_skips_every_task(tasks):
-    res = run_method("cl", tasks, replace(TINY, gate_threshold=1e9), seed=3)
+    res = run_method("cl", tasks, replace(TINY, gate_threshold_v=1e9), seed=3)
     assert not any(trained for _, trained, _ in res.gate)
     assert (res.rmse_matrix == res.rmse_matrix[0]).all()
 
 
-def test_unknown_method_and_variant_are_refused(tasks):
+def test_unknown_method_is_refused(tasks):
     with pytest.raises(ValueError, match="unknown method"):
-        run_method("ewc", tasks, TINY, seed=0)
-    with pytest.raises(ValueError, match="variant must be"):
-        run_method("cl", tasks, replace(TINY, variant="mine"), seed=0)
+        run_method("magic", tasks, TINY, seed=0)
+    assert resolve("all") == method_names() and method_names()[:4] == PAPER_METHODS
+
+
+class ShiftTheBase(ContinualMethod):
+    """A toy method for the registry test: the base model, its output moved by the new task's mean error."""
+
+    name, label, color, source = "toy_shift", "Toy shift", "black", "tests/test_strategies.py"
+
+    def adapt(self, net, ctx):
+        import torch
+
+        from driftlib.network import predict
+        error = float(np.mean(ctx.task.train_angle_deg - predict(net, ctx.task.train_voltage_v)))
+        with torch.no_grad():
+            net.dynamic.out.bias += error
+
+
+def test_a_registered_method_appears_in_the_grid_and_the_tables(tasks):
+    register(ShiftTheBase())
+    try:
+        grid = run_grid(tasks, GridConfig(methods=("baseline", "toy_shift"), trials=2, workers=2,
+                                          training=TINY))
+        assert set(grid.results.method) == {"baseline", "toy_shift", "random_init"}
+        ablation = tables.ablation_table(grid.results)
+        assert ablation.method.tolist() == ["baseline", "toy_shift"]
+        assert ablation.label.tolist() == ["Baseline", "Toy shift"]
+        labelled = grid.results[(grid.results.method == "toy_shift")
+                                & (grid.results.metric == "labelled_samples")]
+        assert labelled[labelled.task > 0].value.eq(len(tasks[1].train_angle_deg)).all()
+        assert "toy_shift" in resolve("all")
+    finally:
+        unregister("toy_shift")
+    assert "toy_shift" not in method_names()
 
 
 def test_grid_results_do_not_depend_on_workers(tasks):
     one = run_grid(tasks, GridConfig(trials=2, workers=1, training=TINY), progress=lambda m: None)
     two = run_grid(tasks, GridConfig(trials=2, workers=2, training=TINY))
     assert list(one.results.columns) == ["method", "trial", "task", "metric", "value"]
-    np.testing.assert_array_equal(one.results.value.to_numpy(), two.results.value.to_numpy())
+    timed = one.results.metric == "train_seconds"  # wall-clock time: the one column that may differ
+    pd.testing.assert_frame_equal(one.results[~timed], two.results[~timed])
     metrics = set(one.results.metric)
-    assert {"rmse", "r2", "bwt", "fwt", "forgetting", "rmse_after_task_0"} <= metrics
+    assert {"rmse", "r2", "bwt", "fwt", "forgetting", "rmse_after_task_0", "labelled_samples",
+            "train_seconds"} <= metrics

@@ -66,6 +66,6 @@ def test_flat_adam_matches_torch_adam():
         torch.testing.assert_close(mine, ref.detach(), rtol=1e-5, atol=1e-6)
 
 
-def test_unknown_engine_is_refused(tasks):
+def test_unknown_engine_is_refused():
     with pytest.raises(ValueError, match="engine must be 'plain' or 'fast'"):
-        train_base(tasks[0], replace(SHORT, engine="turbo"), seed=0)
+        replace(SHORT, engine="turbo")

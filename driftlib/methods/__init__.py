@@ -1,0 +1,35 @@
+"""The methods: one object each, in one registry.
+
+Registering a method (:func:`register`) makes it appear in
+:func:`driftlib.benchmark.run_grid`, the tables, the figures, the
+comparison across datasets and ``reproduce --methods`` - no other edit.
+Adding a method is one new file that defines it and registers it, plus its
+import below (or an import in the user's own code).
+
+=================  ========================================  ==================
+name               what                                      labels / session
+=================  ========================================  ==================
+``baseline``       naive model, trained on the base only     0
+``tl``             Thuruthel et al. 2020 transfer learning   whole recording
+``rr_no_adaptive`` the paper's ablation (replay + LwF)       whole recording
+``cl``             the paper's method                        whole recording
+``finetune``       whole network per task (lower bound)      whole recording
+``joint``          all data so far (upper bound)             whole recording
+``rezero``         rest-offset removal                       0
+``linear_recal``   gain/offset map on one cycle              200
+``ot_map``         optimal-transport input map (Kim 2020)    0
+``ewc``            elastic weight consolidation              whole recording
+=================  ========================================  ==================
+"""
+from .registry import (get_method, method_color, method_label, method_names, register, registered,
+                       resolve, unregister)
+from .base import ContinualMethod, Context, InputCorrection, Method
+
+# The built-in methods register themselves on import, in this order.
+from . import paper, finetune, joint, rezero, linear_recal, ot_map, ewc  # noqa: E402,F401
+
+PAPER_METHODS = ("baseline", "tl", "rr_no_adaptive", "cl")
+
+__all__ = ["Method", "ContinualMethod", "InputCorrection", "Context", "register", "unregister",
+           "get_method", "method_names", "registered", "resolve", "method_label", "method_color",
+           "PAPER_METHODS"]

@@ -9,11 +9,11 @@ ARGS   ?=
 
 venv: $(VENV)/.installed
 
-$(VENV)/.installed: environment.txt
+$(VENV)/.installed: environment.txt pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r environment.txt
-	# Make this checkout importable in the venv (and so in its Jupyter kernel).
-	$(PY) -c "import site, pathlib; pathlib.Path(site.getsitepackages()[0], 'driftlib-checkout.pth').write_text('$(CURDIR)\n')"
+	# This checkout, installed editable (pyproject.toml): `import driftlib` and the `driftlib` command.
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	$(PY) -m ipykernel install --sys-prefix --name python3 --display-name "Python 3 (driftlib)" > /dev/null
 	touch $@
 

@@ -13,10 +13,15 @@ Compensation for Soft Sensorized Finger Using Continual Learning"
 - :mod:`driftlib.network` - the static/dynamic LSTM network
 - :mod:`driftlib.training` - training loops (plain and fast engine)
 - :mod:`driftlib.gate` - the Wasserstein drift gate
-- :mod:`driftlib.strategies` - baseline, TL, the ablation and the paper's method
+- :mod:`driftlib.strategies` - what methods share: settings, tasks, seeds, shared models, evaluation
+- :mod:`driftlib.methods` - the methods, one object each in one registry (the paper's four and
+  the field's baselines)
+- :mod:`driftlib.validation` - a validation split inside the training recordings
 - :mod:`driftlib.metrics` - BWT, FWT, forgetting, R² for RMSE
 - :mod:`driftlib.benchmark` - trials of every method into one tidy table
 - :mod:`driftlib.tables` - Table I and the other tables derived from it
+- :mod:`driftlib.datasets` - public recordings of other soft sensors, imported as studies
+- :mod:`driftlib.comparison` - every method on several studies, one table
 - :mod:`driftlib.bench` - the speed benchmark
 - :mod:`driftlib.frame`, :mod:`driftlib.serial_reader` - the board's frames and their reader
 - :mod:`driftlib.camera` - the marker tracker; :mod:`driftlib.recorder` - the synchronised recorder

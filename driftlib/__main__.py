@@ -18,7 +18,12 @@ def _twin(args) -> int:
 
 
 def _reproduce(args) -> int:
-    import papermill as pm
+    try:
+        import papermill as pm
+    except ImportError:
+        print("reproduce: the workbook needs papermill and a Jupyter kernel; install them with "
+              "pip install 'driftlib[workbook]' (or use the checkout's make reproduce)", file=sys.stderr)
+        return 2
 
     from .methods import resolve
     from .reproduce import ReproduceConfig, reproduce

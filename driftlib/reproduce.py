@@ -79,6 +79,9 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
     """
     import papermill as pm
 
+    if not notebooks():
+        raise ValueError(f"no numbered notebooks in {NOTEBOOKS}: reproduce runs the workbook of a "
+                         "driftlib checkout (git clone, then make reproduce)")
     out = Path(config.out_dir or ROOT / "reports" / time.strftime("%Y%m%d-%H%M%S")).resolve()
     for sub in ("notebooks", "figures", "tables"):
         (out / sub).mkdir(parents=True, exist_ok=True)

@@ -2,8 +2,14 @@
 import subprocess
 import sys
 
+import pandas as pd
+import pytest
+
+from driftlib.methods import method_names
 from driftlib.reproduce import notebooks
-from tests.conftest import ROOT
+from tests.conftest import ROOT, SHARED
+
+BERKELEY = SHARED / "data" / "public" / "berkeley_strain_sensor"
 
 
 def test_notebooks_have_one_parameters_cell():
@@ -18,6 +24,20 @@ def test_notebooks_have_one_parameters_cell():
             f"{path.name} is committed with outputs"
 
 
+def test_every_declared_parameter_is_used():
+    import re
+
+    import nbformat
+
+    for path in notebooks():
+        nb = nbformat.read(path, as_version=4)
+        params = next(c for c in nb.cells if "parameters" in c.metadata.get("tags", []))
+        names = re.findall(r"^([A-Z][A-Z0-9_]*)\s*=", params.source, re.M)
+        rest = "\n".join(c.source for c in nb.cells if c.cell_type == "code" and c is not params)
+        unused = [n for n in names if not re.search(rf"\b{n}\b", rest)]
+        assert names and not unused, f"{path.name} declares unused parameters {unused}"
+
+
 def test_smoke_reproduce_writes_the_report(small_study, tmp_path):
     out = tmp_path / "report"
     subprocess.run([sys.executable, "-m", "driftlib", "reproduce", "--smoke", "--trials", "2",
@@ -29,6 +49,35 @@ def test_smoke_reproduce_writes_the_report(small_study, tmp_path):
     for name in ("fig2_signal_distribution.png", "fig3_hysteresis_area.png"):
         assert (out / "figures" / name).stat().st_size > 1000
     assert "experiment" in (out / "tables" / "hysteresis.csv").read_text()
+    comparison = pd.read_csv(out / "tables" / "comparison_long.csv")
+    assert set(comparison.method) == set(method_names())
+    assert "default" in set(comparison.study)
+    if (SHARED / "data" / "public").is_dir():
+        assert {"berkeley_2.27", "thuruthel"} <= set(comparison.study)
+    assert (out / "figures" / "comparison.png").stat().st_size > 1000
+
+
+@pytest.mark.skipif(not BERKELEY.is_dir(), reason=f"public Berkeley recordings not at {BERKELEY}")
+def test_import_then_reproduce_every_method_on_real_recordings(tmp_path):
+    files = sorted(BERKELEY.glob("2.27_*.csv"))[:3]
+    subprocess.run([sys.executable, "-m", "driftlib", "import", "berkeley", *map(str, files),
+                    "--out", str(tmp_path / "study")], check=True, cwd=ROOT)
+    out = tmp_path / "report"
+    subprocess.run([sys.executable, "-m", "driftlib", "reproduce", "--smoke", "--trials", "1",
+                    "--data", str(tmp_path / "study"), "--methods", "all", "--only", "50", "60",
+                    "--out", str(out)], check=True, cwd=ROOT)
+    results = pd.read_csv(out / "tables" / "results.csv")
+    assert set(results.method) == set(method_names()) | {"random_init"}
+    assert "status: **complete**" in (out / "summary.md").read_text()
+
+
+def test_bad_reproduce_arguments_are_one_line(tmp_path):
+    for args, message in ((["--methods", "cl,magic"], "unknown method 'magic'"),
+                          (["--only", "99"], "no notebook matches --only 99")):
+        result = subprocess.run([sys.executable, "-m", "driftlib", "reproduce", "--out", str(tmp_path / "r"),
+                                 *args], cwd=ROOT, capture_output=True, text=True)
+        assert result.returncode == 2 and message in result.stderr
+        assert "Traceback" not in result.stderr and result.stderr.count("\n") == 1
 
 
 def test_failing_notebook_stops_the_run_and_says_so(tmp_path):

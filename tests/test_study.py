@@ -122,3 +122,25 @@ def test_folder_without_study_json_is_still_a_study(tmp_path, small_study):
     (copy / "study.json").unlink()
     study = load_study(copy)
     assert study.meta.experiments == ["0", "1", "2"] and study.meta.base is None
+
+
+def test_extra_input_channels_round_trip_and_are_checked(tmp_path):
+    from driftlib.study import StudyMeta, write_study
+
+    frame = _frame(300).assign(voltage_2_v=np.linspace(0, 1, 300))
+    meta = StudyMeta(experiments=["a", "b"], input_columns=["voltage_v", "voltage_2_v"])
+    write_study(tmp_path / "s", meta, {"a": frame, "b": frame}, {"a": frame, "b": frame})
+    study = load_study(tmp_path / "s")
+    pd.testing.assert_frame_equal(study.train["a"], frame, check_exact=True)
+    # A row that lacks the extra column is located.
+    lines = (tmp_path / "s" / "test" / "b.txt").read_text().splitlines()
+    lines[4] = ",".join(lines[4].split(",")[:7])
+    (tmp_path / "s" / "test" / "b.txt").write_text("\n".join(lines) + "\n")
+    with pytest.raises(StudyFormatError, match="expected 8 comma-separated columns, found 7") as err:
+        load_study(tmp_path / "s")
+    assert err.value.line == 5
+    raw = json.loads((tmp_path / "s" / "study.json").read_text())
+    for bad in ([], ["angle_deg"], ["voltage_v", "voltage_v"], "voltage_v"):
+        (tmp_path / "s" / "study.json").write_text(json.dumps({**raw, "input_columns": bad}))
+        with pytest.raises(StudyFormatError, match="input_columns"):
+            load_study(tmp_path / "s")

@@ -69,3 +69,16 @@ def test_flat_adam_matches_torch_adam():
 def test_unknown_engine_is_refused():
     with pytest.raises(ValueError, match="engine must be 'plain' or 'fast'"):
         replace(SHORT, engine="turbo")
+
+
+@pytest.mark.parametrize("method", ["cl", "ewc"])
+def test_fast_engine_equals_plain_loop_on_several_input_channels(tasks, method):
+    two = [replace(t, train_voltage_v=np.column_stack([t.train_voltage_v, 0.5 * t.train_voltage_v ** 2]),
+                   test_voltage_v=np.column_stack([t.test_voltage_v, 0.5 * t.test_voltage_v ** 2]))
+           for t in tasks]
+    runs = {}
+    for engine in ("plain", "fast"):
+        config = replace(SHORT, engine=engine)
+        runs[engine] = run_method(method, two, config, seed=4, base=train_base(two[0], config, seed=4))
+    assert two[0].input_channels == 2
+    np.testing.assert_allclose(runs["fast"].rmse_matrix, runs["plain"].rmse_matrix, rtol=0, atol=1e-3)

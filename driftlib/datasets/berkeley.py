@@ -27,8 +27,8 @@ Example
 >>> for name in ("s_static_v1.csv", "s_reapplication_v1.csv"):
 ...     _ = (src / name).write_text("\\n".join(rows) + "\\n")
 >>> meta = import_berkeley(sorted(src.glob("*.csv")), src / "study")
->>> meta.experiments, meta.provenance["sessions"]["static_v1"]["separator_rows_removed"]
-(['reapplication_v1', 'static_v1'], 1)
+>>> meta.experiments, meta.provenance["sessions"]["static"]["separator_rows_removed"]
+(['reapplication', 'static'], 1)
 """
 from __future__ import annotations
 

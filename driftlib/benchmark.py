@@ -56,9 +56,18 @@ class GridConfig:
                 raise ValueError(f"GridConfig.{name} must be an integer >= 1, got {value!r}")
 
     def manifest(self, experiments) -> dict:
-        """What determines a grid's numbers (see :func:`run_or_load`)."""
+        """What determines a grid's numbers (see :func:`run_or_load`).
+
+        The methods' own settings enter through their ``repr`` (a method's
+        dataclass fields, e.g. EWC's penalty weight), the code through
+        driftlib's version.
+        """
+        from . import __version__
+
         return {"methods": list(self.methods), "trials": self.trials, "seed": self.seed,
-                "training": asdict(self.training), "experiments": list(experiments)}
+                "training": asdict(self.training), "experiments": list(experiments),
+                "method_settings": {m: repr(get_method(m)) for m in self.methods},
+                "driftlib": __version__}
 
 
 @dataclass

@@ -172,12 +172,11 @@ def plot_comparison(table: pd.DataFrame, path=None):
             base = sub[(sub.method == method) & (sub.metric == "base_rmse")]
             if drift.empty:
                 continue
-            ax.bar(k, drift["mean"], yerr=drift["std"].fillna(0), color=method_color(method), capsize=2,
-                   label=method_label(method))
+            ax.bar(k, drift["mean"], yerr=drift["std"].fillna(0), color=method_color(method), capsize=2)
             ax.plot(k, base["mean"], "kD", ms=4)
         ax.set_xticks(range(len(methods)), [method_label(m) for m in methods], rotation=70, fontsize=7)
         ax.set(title=study, ylabel="final RMSE (target unit)")
     axes[0][0].plot([], [], "kD", ms=4, label="on the base session")
-    axes[0][0].legend(fontsize=6, loc="upper left")
+    axes[0][0].legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     return save(fig, path)

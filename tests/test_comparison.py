@@ -50,6 +50,16 @@ def test_a_saved_grid_is_reused_only_with_the_same_settings(small_study, tmp_pat
     changed = run_or_load(tasks, other, tmp_path, progress=said.append)
     assert not any("reusing" in m for m in said)
     assert not np.array_equal(changed.results.value, first.results.value)
+    # A method's own setting is part of the manifest too.
+    from driftlib.methods import register
+    from driftlib.methods.rezero import ReZero
+    register(ReZero(rest_quantile=0.3), replace=True)
+    try:
+        said.clear()
+        run_or_load(tasks, other, tmp_path, progress=said.append)
+        assert not any("reusing" in m for m in said)
+    finally:
+        register(ReZero(), replace=True)
 
 
 def test_missing_public_recordings_are_left_out_with_a_reason(tmp_path, small_study):

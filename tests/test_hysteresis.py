@@ -62,3 +62,24 @@ def test_select_base_and_table(small_study):
     assert hysteresis.select_base(study.train) == base == study.meta.base
     assert table.is_base.sum() == 1
     assert (table.loop_area_v_deg > 0).all()  # counter-clockwise loops
+
+
+def test_base_is_the_smallest_loop_in_magnitude_and_a_named_base_is_kept(small_study):
+    import numpy as np
+    import pandas as pd
+
+    from driftlib import hysteresis
+    from driftlib.study import load_study
+
+    s = np.linspace(0, 2 * np.pi, 400)
+    # A sensor whose voltage falls as it bends draws its loops clockwise: negative area.
+    loops = {"small": (0.2 * np.cos(s), np.sin(s)), "large_clockwise": (-np.cos(s), np.sin(s))}
+    recordings = {k: pd.DataFrame({"voltage_v": v, "angle_deg": a}) for k, (v, a) in loops.items()}
+    assert hysteresis.loop_area_v_deg(*loops["large_clockwise"]) < 0
+    assert hysteresis.select_base(recordings) == "small"
+    study = load_study(small_study)
+    study.meta.base = None
+    assert hysteresis.ensure_base(study) == hysteresis.select_base(study.train)
+    other = next(e for e in study.meta.experiments if e != study.meta.base)
+    study.meta.base = other
+    assert hysteresis.ensure_base(study) == other and study.tasks()[0] == other

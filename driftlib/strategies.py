@@ -108,9 +108,7 @@ def run_config(study, smoke: bool = False, gate_threshold_v="0.0005", **epochs) 
     from .gate import resolve_threshold
 
     config = (TrainingConfig().smoke() if smoke else TrainingConfig()).with_epochs(**epochs)
-    cols = list(study.meta.input_columns)
-    signals = {e: study.train[e][cols[0] if len(cols) == 1 else cols].to_numpy()
-               for e in study.meta.experiments}
+    signals = {e: study.inputs(study.train[e]) for e in study.meta.experiments}
     threshold = resolve_threshold(gate_threshold_v, signals, config.gate_window_samples)
     return replace(config, gate_threshold_v=threshold)
 
@@ -131,11 +129,8 @@ class Task:
     @classmethod
     def from_study(cls, study, max_samples: int = 1600) -> list["Task"]:
         """Tasks in the study's task order (base first), first ``max_samples`` rows."""
-        cols = list(study.meta.input_columns)
-        cols = cols[0] if len(cols) == 1 else cols
-
         def rec(frame):
-            return frame[cols].to_numpy()[:max_samples], frame["angle_deg"].to_numpy()[:max_samples]
+            return study.inputs(frame)[:max_samples], frame["angle_deg"].to_numpy()[:max_samples]
 
         return [cls(e, *rec(study.train[e]), *rec(study.test[e])) for e in study.tasks()]
 
@@ -175,9 +170,6 @@ class TrialSeeds:
         """A torch seed (0 <= s < 2**63) for ``purpose``."""
         hi, lo = self.sequence(purpose).generate_state(2, np.uint32)
         return int((int(hi) << 31) ^ int(lo))
-
-    def rng(self, purpose: str) -> np.random.Generator:
-        return np.random.default_rng(self.sequence(purpose))
 
 
 def rmse_deg(pred, truth) -> float:

@@ -143,6 +143,11 @@ class Study:
         """Experiment ids in task order (base first)."""
         return self.meta.task_order()
 
+    def inputs(self, frame: pd.DataFrame) -> np.ndarray:
+        """The model's input of a recording: (T,) for one channel, (T, C) for several."""
+        cols = list(self.meta.input_columns)
+        return frame[cols[0] if len(cols) == 1 else cols].to_numpy()
+
 
 def read_experiment(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES,
                     extra_columns=()) -> pd.DataFrame:

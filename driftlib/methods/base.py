@@ -147,8 +147,6 @@ class InputCorrection(Method):
     same.
     """
 
-    starts_from = "naive"
-
     def labelled_samples_per_session(self, config):
         return 0
 
@@ -163,17 +161,17 @@ class InputCorrection(Method):
     def run(self, tasks, config, shared, progress):
         naive = shared.naive()
         reference = self.reference(naive, tasks[0])
-        seconds = [shared.seconds["naive"]]
+        seconds = [shared.seconds["naive"]]  # task 0: the naive model's training
         predictions, errors = [], []
         for j, task in enumerate(tasks):
             start = time.perf_counter()
             pred = predict(naive, self.correct(naive, task.test_voltage_v, reference))
-            seconds.append(time.perf_counter() - start)
+            if j > 0:  # a later task: the time to correct and read its recording
+                seconds.append(time.perf_counter() - start)
             predictions.append(pred)
             errors.append(rmse_deg(pred, task.test_angle_deg))
         progress(f"{self.name}: {len(tasks)} recordings corrected, mean RMSE {np.mean(errors):.2f} deg")
         n = len(tasks)
         labelled = [len(tasks[0].train_angle_deg)] + [0] * (n - 1)
-        # seconds[j + 1] is the time to correct and read task j; task 0's entry is the naive training.
         return MethodResult(self.name, np.tile(errors, (n, 1)), predictions,
-                            list(shared.losses["naive"]), [], [seconds[0]] + seconds[2:], labelled)
+                            list(shared.losses["naive"]), [], seconds, labelled)

@@ -4,7 +4,7 @@ import re
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from driftlib.frame import FrameParser, checksum, counts_to_volts, encode_banner, encode_frame
+from driftlib.frame import FRAME_VERSION, FrameParser, checksum, counts_to_volts, encode_banner, encode_frame
 from tests.conftest import ROOT
 
 SKETCH = (ROOT / "firmware" / "driftlib_due" / "driftlib_due.ino").read_text()
@@ -20,6 +20,11 @@ def _c_printf(fmt, *args):
     return (fmt.replace("%lu", "%d").replace("%u", "%d") % args).encode()
 
 
+def test_spec_and_sketch_name_the_same_frame_version():
+    assert f"version {FRAME_VERSION}" in SPEC.splitlines()[0]
+    assert f"(version {FRAME_VERSION})" in SKETCH
+
+
 def test_firmware_frame_equals_python_frame():
     payload_fmt, checksum_fmt = _c_string("PAYLOAD_FORMAT"), _c_string("CHECKSUM_FORMAT")
     for seq, t_us, a0, a1 in [(0, 0, 0, 0), (12, 400000, 2051, 1203), (2**32 - 1, 2**32 - 1, 4095, 4095)]:
@@ -30,13 +35,17 @@ def test_firmware_frame_equals_python_frame():
 
 
 def test_firmware_banner_is_understood():
-    banner = _c_string("BANNER_FORMAT").replace("%s", "1.0.0").replace("%lu", "100").encode()
-    assert banner == encode_banner("1.0.0", 100)
+    frame_version = int(re.search(r"#define FRAME_VERSION (\d+)", SKETCH).group(1))
+    assert frame_version == FRAME_VERSION
+    banner = (_c_string("BANNER_FORMAT").replace("%s", "2.0.0").replace("%lu", "100")
+              .replace("%d", str(frame_version)).encode())
+    assert banner == encode_banner("2.0.0", 100)
     parser = FrameParser()
     parser.feed(banner)
     version = re.search(r'#define FIRMWARE_VERSION "([^"]+)"', SKETCH).group(1)
-    assert version == "1.0.0"
-    assert parser.stats.firmware_version == "1.0.0" and parser.stats.rate_hz == 100.0
+    assert version == "2.0.0"
+    assert parser.stats.firmware_version == "2.0.0" and parser.stats.rate_hz == 100.0
+    assert parser.stats.frame_version == FRAME_VERSION
 
 
 def test_spec_example_is_a_valid_frame():
@@ -105,3 +114,65 @@ def test_overlong_line_is_dropped_and_counted():
     good = encode_frame(1, 2, 3, 4)
     assert [f.seq for f in parser.feed(b"$" + b"1" * 200 + b"\n" + good)] == [1]
     assert parser.stats.overlong_lines == 1
+
+
+def _flip(frame: bytes, positions) -> bytes:
+    data = bytearray(frame)
+    for byte, bit in positions:
+        data[byte] ^= 1 << bit
+    return bytes(data)
+
+
+def test_two_flips_of_one_bit_column_are_rejected():
+    """Frame version 1's XOR passed all 143 such corruptions of this frame; the CRC none."""
+    frame = encode_frame(12, 400000, 2051, 1203)
+    end = frame.index(b"*")
+    passed = total = 0
+    for bit in range(7):  # ASCII: the 8th bit would make the byte non-ASCII anyway
+        for i in range(1, end):
+            for j in range(i + 1, end):
+                corrupt = _flip(frame, [(i, bit), (j, bit)])
+                if b"$" in corrupt[1:] or b"\n" in corrupt[:-1] or b"*" in corrupt[:end]:
+                    continue  # the flip made a framing byte: caught as a framing error
+                parser = FrameParser()
+                total += 1
+                passed += len(parser.feed(corrupt))
+    assert total > 100 and passed == 0
+
+
+def test_every_error_of_up_to_three_bits_in_a_frame_is_caught():
+    frame = encode_frame(4294967295, 4294967295, 4095, 4095)
+    end = frame.index(b"*")
+    bits = [(i, b) for i in range(1, end) for b in range(8)]
+    import random
+    rng = random.Random(0)
+    for _ in range(3000):
+        corrupt = _flip(frame, rng.sample(bits, rng.choice([1, 2, 3])))
+        assert FrameParser().feed(corrupt) == []
+
+
+def test_backward_sequence_number_is_a_restart_not_drops():
+    parser = FrameParser()
+    stream = b"".join(encode_frame(s, 1000 * s, 2048, 0) for s in (100, 101, 102))
+    stream += encode_banner("2.0.0", 30)
+    stream += b"".join(encode_frame(s, 1000 * s, 2048, 0) for s in (1, 2, 4))
+    frames = parser.feed(stream)
+    assert [f.seq for f in frames] == [100, 101, 102, 1, 2, 4]
+    assert [f.after_restart for f in frames] == [False, False, False, True, False, False]
+    s = parser.stats
+    assert s.restarts == 1 and s.restart_seqs == [(102, 1)]
+    assert s.dropped_samples == 1  # only the gap 2 -> 4
+
+
+def test_reboot_to_the_same_number_after_a_banner_and_a_rate_change_banner():
+    parser = FrameParser()
+    frames = parser.feed(encode_frame(1, 10, 0, 0) + encode_banner("2.0.0", 30) + encode_frame(1, 10, 0, 0)
+                         + encode_banner("2.0.0", 100) + encode_frame(2, 20, 0, 0))
+    assert [f.after_restart for f in frames] == [False, True, False]
+    assert parser.stats.restarts == 1 and parser.stats.dropped_samples == 0
+
+
+def test_a_version_1_frame_is_named_as_such():
+    parser = FrameParser()
+    assert parser.feed(b"$12,400000,2051,1203*2D\n") == []
+    assert parser.stats.old_format_frames == 1

@@ -3,7 +3,8 @@
  *
  * Samples two analog inputs at a fixed rate set by a hardware timer and
  * streams one text frame per sample in the format of firmware/FRAME_FORMAT.md
- * (version 1):   $<seq>,<t_us>,<a0>,<a1>*<CK>\n
+ * (version 2):   $<seq>,<t_us>,<a0>,<a1>*<CRC>\n
+ * with CRC the CRC-16/CCITT-FALSE of the payload (poly 0x1021, init 0xFFFF).
  *
  * Wiring
  * ------
@@ -38,7 +39,8 @@
  *   number, so the host counts it as dropped.
  */
 
-#define FIRMWARE_VERSION "1.0.0"
+#define FIRMWARE_VERSION "2.0.0"
+#define FRAME_VERSION 2
 #define PORT Serial
 #define BAUD 250000
 #define DEFAULT_RATE_HZ 30
@@ -50,8 +52,8 @@
 /* These three formats ARE the frame specification; tests/test_frame.py reads
  * them from this file and checks them against driftlib/frame.py. */
 static const char PAYLOAD_FORMAT[] = "%lu,%lu,%u,%u";
-static const char CHECKSUM_FORMAT[] = "*%02X\n";
-static const char BANNER_FORMAT[] = "# driftlib-due %s rate_hz=%lu bits=12 channels=A0,A1\n";
+static const char CHECKSUM_FORMAT[] = "*%04X\n";
+static const char BANNER_FORMAT[] = "# driftlib-due %s rate_hz=%lu bits=12 channels=A0,A1 frame=%d\n";
 
 static volatile uint32_t tick_seq = 0;     /* sequence number of the latest tick */
 static volatile uint32_t tick_us = 0;      /* micros() at the latest tick */
@@ -81,18 +83,30 @@ static void start_timer(uint32_t hz) {
 
 static void print_banner() {
   char line[96];
-  snprintf(line, sizeof line, BANNER_FORMAT, FIRMWARE_VERSION, (unsigned long)rate_hz);
+  snprintf(line, sizeof line, BANNER_FORMAT, FIRMWARE_VERSION, (unsigned long)rate_hz, FRAME_VERSION);
   PORT.print(line);
+}
+
+/* CRC-16/CCITT-FALSE, bit by bit: a 31-byte payload costs ~250 shifts, a few
+ * microseconds at 84 MHz, far below the 500 us period at the highest rate. */
+static uint16_t crc16_ccitt(const char *data, int n) {
+  uint16_t crc = 0xFFFF;
+  for (int i = 0; i < n; i++) {
+    crc ^= (uint16_t)((uint8_t)data[i]) << 8;
+    for (int bit = 0; bit < 8; bit++) {
+      crc = (crc & 0x8000) ? (uint16_t)((crc << 1) ^ 0x1021) : (uint16_t)(crc << 1);
+    }
+  }
+  return crc;
 }
 
 static void send_frame(uint32_t seq, uint32_t t_us, uint16_t a0, uint16_t a1) {
   char frame[56];
   int n = snprintf(frame + 1, sizeof frame - 1, PAYLOAD_FORMAT,
-                   (unsigned long)seq, (unsigned long)t_us, a0, a1);
-  uint8_t ck = 0;
-  for (int i = 1; i <= n; i++) ck ^= (uint8_t)frame[i];
+                   (unsigned long)seq, (unsigned long)t_us, (unsigned)a0, (unsigned)a1);
   frame[0] = '$';
-  snprintf(frame + 1 + n, sizeof frame - 1 - n, CHECKSUM_FORMAT, ck);
+  snprintf(frame + 1 + n, sizeof frame - 1 - n, CHECKSUM_FORMAT,
+           (unsigned)crc16_ccitt(frame + 1, n));
   PORT.print(frame);
 }
 

@@ -1,9 +1,77 @@
-"""Command line: ``python -m driftlib {twin,import,reproduce,bench,record} ...``."""
+"""Command line: ``python -m driftlib {twin,import,reproduce,bench,record,fit,live} ...``.
+
+Every mistake of the user's ends in one line on stderr: a bad argument with
+exit code 2 (argparse's), a file, port or camera that cannot be used with
+exit code 1, Ctrl-C with 130. ``DRIFTLIB_DEBUG=1`` shows the traceback instead.
+"""
 from __future__ import annotations
 
 import argparse
+import math
+import os
+import shutil
 import sys
 from pathlib import Path
+
+
+def _number(kind, low=None, strict=True):
+    """An argparse type: a finite ``kind`` (int or float) above ``low`` (or at it when not strict)."""
+    rule = "" if low is None else (f" > {low:g}" if strict else f" >= {low:g}")
+
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}{rule}, "
+                                             f"got {text!r}") from None
+        if not math.isfinite(value) or (low is not None and (value <= low if strict else value < low)):
+            raise argparse.ArgumentTypeError(f"expected a finite number{rule}, got {text!r}")
+        return value
+    return parse
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a mistake is one line: what was wrong and where to read what is expected."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def _rate_hz(text):
+    value = POSITIVE(text)
+    if not 1 <= value <= 2000:
+        raise argparse.ArgumentTypeError(f"the board samples at 1 .. 2000 Hz, got {text!r}")
+    return value
+
+
+POSITIVE = _number(float, 0)
+POSITIVE_INT = _number(int, 0)
+NON_NEGATIVE_INT = _number(int, 0, strict=False)
+
+
+def _study_folder(text):
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is not a folder; expected a study folder "
+                                         "(train/, test/, study.json)")
+    return path
+
+
+def _prepare_out(out: Path, overwrite: bool, command: str) -> None:
+    """Refuse a non-empty study folder unless ``overwrite``; then empty it of study files only."""
+    if out.exists() and not out.is_dir():
+        raise OSError(f"{out} is a file; expected a folder for the study")
+    if not out.is_dir() or not any(out.iterdir()):
+        return
+    if not overwrite:
+        raise FileExistsError(f"{out} is not empty; pass --overwrite to replace the study in it")
+    foreign = [p.name for p in out.iterdir() if p.name not in ("train", "test", "study.json")]
+    if foreign:
+        raise FileExistsError(f"{out} holds {sorted(foreign)[:3]}, which are not a study's; "
+                              f"{command} replaces only train/, test/ and study.json - choose another --out")
+    for name in ("train", "test"):
+        shutil.rmtree(out / name, ignore_errors=True)
+    (out / "study.json").unlink(missing_ok=True)
 
 
 def _twin(args) -> int:
@@ -11,7 +79,12 @@ def _twin(args) -> int:
 
     config = SCENARIOS[args.scenario]
     if args.experiments is not None:
+        if args.experiments < 2:
+            print(f"twin: --experiments must be at least 2 (a base and one restart), got {args.experiments}",
+                  file=sys.stderr)
+            return 2
         config = with_experiments(config, args.experiments)
+    _prepare_out(args.out, args.overwrite, "twin")
     meta, _, _ = simulate_study(config, seed=args.seed, out=args.out, name=f"twin-{args.scenario}")
     print(f"wrote {len(meta.experiments)} experiments to {args.out} (base: {meta.base})")
     return 0
@@ -28,6 +101,9 @@ def _reproduce(args) -> int:
     from .methods import resolve
     from .reproduce import ReproduceConfig, reproduce
 
+    if args.data is not None and not args.data.is_dir():
+        print(f"reproduce: --data {args.data} is not a folder; expected a study folder", file=sys.stderr)
+        return 2
     try:
         methods = resolve(args.methods)
     except ValueError as err:
@@ -48,14 +124,29 @@ def _reproduce(args) -> int:
 
 
 def _record(args) -> int:
-    from .recorder import record_session
+    from .recorder import check_output, record_session
 
+    check_output(args.out, args.overwrite)  # before starting any hardware
     if not args.emulate and (args.port is None or args.camera is None):
         print("record: --port and --camera are required unless --emulate is given", file=sys.stderr)
         return 2
-    summary = record_session(args.out, args.seconds, port=args.port, camera=args.camera,
-                             rate_hz=args.rate_hz, baud=args.baud, emulate=args.emulate,
-                             seed=args.seed, speed=args.speed)
+    if args.emulate:
+        from .emulator import emulated_rig
+
+        rig = emulated_rig(args.seconds, args.rate_hz, args.seed, args.speed)
+        print(f"emulated board on {rig.port}, emulated camera", file=sys.stderr)
+        port, camera = rig.port, rig.camera
+    else:
+        rig, port, camera = None, args.port, args.camera
+    try:
+        summary = record_session(args.out, args.seconds, port=port, camera=camera, rate_hz=args.rate_hz,
+                                 baud=args.baud, overwrite=args.overwrite)
+    except KeyboardInterrupt:
+        print(f"record: interrupted; what was recorded is in {args.out} (see {args.out}.json)", file=sys.stderr)
+        return 130
+    finally:
+        if rig is not None:
+            rig.stop()
     return 0 if summary.samples_written else 1
 
 
@@ -88,13 +179,14 @@ def _bench(args) -> int:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m driftlib", description=__doc__)
+    parser = _Parser(prog="python -m driftlib", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     twin = sub.add_parser("twin", help="simulate a study with the digital twin")
     twin.add_argument("--out", type=Path, required=True, help="study folder to write")
-    twin.add_argument("--seed", type=int, default=0)
-    twin.add_argument("--experiments", type=int, default=None, help="number of experiments")
+    twin.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
+    twin.add_argument("--experiments", type=int, default=None, help="number of experiments (at least 2)")
+    twin.add_argument("--overwrite", action="store_true", help="replace the study already in --out")
     twin.add_argument("--scenario", default="paper", choices=["paper", "small"])
     twin.set_defaults(func=_twin)
 
@@ -104,20 +196,20 @@ def main(argv=None) -> int:
     imp.add_argument("sources", nargs="+", type=Path, help="source files, in acquisition order")
     imp.add_argument("--out", type=Path, required=True, help="study folder to write")
     imp.add_argument("--overwrite", action="store_true", help="replace a study already in --out")
-    imp.add_argument("--sample-rate-hz", type=float, default=30.0,
+    imp.add_argument("--sample-rate-hz", type=POSITIVE, default=30.0,
                      help="sample rate to assume (the sources record none)")
-    imp.add_argument("--volts-per-count", type=float, default=3.3 / 2 ** 17,
+    imp.add_argument("--volts-per-count", type=POSITIVE, default=3.3 / 2 ** 17,
                      help="berkeley: ADC scale to assume (default ±3.3 V over 18 bits)")
     imp.add_argument("--base", default=None, help="berkeley: id of the base session "
                                                   "(default: the least hysteretic)")
-    imp.add_argument("--segments", type=int, default=5, help="thuruthel: consecutive tasks to cut")
+    imp.add_argument("--segments", type=POSITIVE_INT, default=5, help="thuruthel: consecutive tasks to cut")
     imp.set_defaults(func=_import)
 
     rep = sub.add_parser("reproduce", help="run the numbered notebooks headless")
     rep.add_argument("--data", type=Path, default=None, help="study folder (default: data/default)")
     rep.add_argument("--out", type=Path, default=None, help="report folder (default: reports/<time>)")
-    rep.add_argument("--seed", type=int, default=0)
-    rep.add_argument("--trials", type=int, default=5)
+    rep.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
+    rep.add_argument("--trials", type=POSITIVE_INT, default=5)
     rep.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
     rep.add_argument("--only", nargs="*", help="notebook prefixes to run, e.g. 20 50")
     rep.add_argument("--methods", default="all",
@@ -131,11 +223,11 @@ def main(argv=None) -> int:
     from .reproduce import ROOT
 
     bench = sub.add_parser("bench", help="time base training, an adaptive task and the full grid")
-    bench.add_argument("--data", type=Path, default=ROOT / "data" / "default")
+    bench.add_argument("--data", type=_study_folder, default=ROOT / "data" / "default")
     bench.add_argument("--json", action="store_true", help="print one JSON line")
-    bench.add_argument("--trials", type=int, default=5)
-    bench.add_argument("--workers", type=int, default=2)
-    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--trials", type=POSITIVE_INT, default=5)
+    bench.add_argument("--workers", type=POSITIVE_INT, default=2)
+    bench.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     bench.add_argument("--no-grid", action="store_true", help="skip the full grid (minutes)")
     bench.add_argument("--compare-plain", action="store_true",
                        help="also time one adaptive task with the plain PyTorch loop")
@@ -144,17 +236,30 @@ def main(argv=None) -> int:
     rec = sub.add_parser("record", help="record one experiment from the board and the camera")
     rec.add_argument("--port", help="pyserial URL: /dev/ttyACM0, COM3, socket://host:port, loop://")
     rec.add_argument("--camera", help="camera index (0, 1, ...) or a video file")
-    rec.add_argument("--seconds", type=float, required=True)
+    rec.add_argument("--seconds", type=POSITIVE, required=True)
     rec.add_argument("--out", type=Path, required=True, help="experiment file, e.g. study/train/0.txt")
-    rec.add_argument("--rate-hz", type=float, default=30.0)
-    rec.add_argument("--baud", type=int, default=250000)
+    rec.add_argument("--overwrite", action="store_true", help="replace an existing recording")
+    rec.add_argument("--rate-hz", type=_rate_hz, default=30.0, help="1 .. 2000 Hz")
+    rec.add_argument("--baud", type=POSITIVE_INT, default=250000)
     rec.add_argument("--emulate", action="store_true", help="replace board and camera by the twin")
-    rec.add_argument("--seed", type=int, default=0, help="twin seed (with --emulate)")
-    rec.add_argument("--speed", type=float, default=1.0, help="emulation pace, x real time")
+    rec.add_argument("--seed", type=NON_NEGATIVE_INT, default=0, help="twin seed (with --emulate)")
+    rec.add_argument("--speed", type=POSITIVE, default=1.0, help="emulation pace, x real time")
     rec.set_defaults(func=_record)
 
     args = parser.parse_args(argv)
-    return args.func(args)
+    if os.environ.get("DRIFTLIB_DEBUG"):
+        return args.func(args)
+    import serial
+
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print(f"{parser.prog} {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except (OSError, ValueError, serial.SerialException, RuntimeError) as err:
+        # Files, ports, cameras, formats: the user's to fix, so one line and no traceback.
+        print(f"{parser.prog} {args.command}: {err}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

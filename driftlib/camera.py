@@ -13,7 +13,8 @@ never a made-up angle.
 Example
 -------
 >>> import numpy as np
->>> from driftlib.camera import MarkerTracker, draw_finger
+>>> from driftlib.camera import MarkerTracker
+>>> from driftlib.emulator import draw_finger
 >>> tracker = MarkerTracker()
 >>> angles = [tracker.update(draw_finger(a)).angle_deg for a in (0, 0, 0, 0, 0, 30)]
 >>> round(angles[-1])
@@ -28,10 +29,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .geometry import marker_positions_px, tip_angle_deg
+from .geometry import tip_angle_deg
 
-__all__ = ["TrackerConfig", "MarkerTracker", "Observation", "VideoSource", "draw_finger",
-           "render_video", "mask_preview", "COLOR_RANGES"]
+__all__ = ["TrackerConfig", "MarkerTracker", "Observation", "VideoSource", "mask_preview", "COLOR_RANGES"]
 
 #: HSV ranges (OpenCV: H 0-179, S and V 0-255) per colour; red needs two.
 COLOR_RANGES = {
@@ -110,9 +110,17 @@ class VideoSource:
 
     def __init__(self, source, fps: float | None = None):
         self.live = isinstance(source, int) or (isinstance(source, str) and source.isdigit())
-        self.capture = cv2.VideoCapture(int(source) if self.live else str(source))
+        if not self.live and not Path(source).is_file():
+            raise FileNotFoundError(f"video file {source} does not exist")
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # our message, not OpenCV's warnings
+        try:
+            self.capture = cv2.VideoCapture(int(source) if self.live else str(source))
+        finally:
+            cv2.utils.logging.setLogLevel(level)
         if not self.capture.isOpened():
-            raise OSError(f"cannot open camera/video {source!r}")
+            what = f"camera {source}: no such camera, or it is in use" if self.live else f"video {source}: OpenCV cannot read it"
+            raise OSError(f"cannot open {what}")
         self.fps = fps or self.capture.get(cv2.CAP_PROP_FPS) or 30.0
         self.index = 0
 
@@ -127,43 +135,6 @@ class VideoSource:
 
     def close(self):
         self.capture.release()
-
-
-def draw_finger(angle_deg: float, size=(480, 360), origin_px=(240.0, 40.0),
-                finger_length_px: float = 220.0, marker_separation_px: float = 60.0,
-                occlude: str | None = None) -> np.ndarray:
-    """A synthetic camera frame: the finger bent by ``angle_deg`` with its two markers.
-
-    ``occlude`` = ``"a"`` or ``"b"`` hides that marker (a hand in front of it).
-    """
-    w, h = size
-    frame = np.full((h, w, 3), (60, 60, 60), np.uint8)          # grey background (BGR)
-    a, b = marker_positions_px(np.array([angle_deg]), origin_px, finger_length_px,
-                               marker_separation_px)
-    tip = tuple(int(round(v)) for v in b[0])
-    cv2.line(frame, tuple(int(v) for v in origin_px), tip, (40, 40, 170), 18, cv2.LINE_AA)  # red finger
-    # Sub-pixel marker positions: draw with 4 fractional bits.
-    for centre, colour, name in ((a[0], (0, 220, 230), "a"), (b[0], (220, 80, 20), "b")):
-        if occlude != name:
-            cv2.circle(frame, tuple(int(round(v * 16)) for v in centre), 8 * 16, colour, -1,
-                       cv2.LINE_AA, shift=4)
-    return frame
-
-
-def render_video(angle_deg, path: str | Path, fps: float = 30.0, occlude_frames=()) -> Path:
-    """Write a synthetic video of the finger at ``angle_deg`` per frame (MJPG in AVI)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    first = draw_finger(0.0)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps,
-                             (first.shape[1], first.shape[0]))
-    if not writer.isOpened():
-        raise OSError(f"OpenCV cannot write MJPG video to {path}")
-    hidden = set(occlude_frames)
-    for i, angle in enumerate(np.asarray(angle_deg, float)):
-        writer.write(draw_finger(float(angle), occlude="b" if i in hidden else None))
-    writer.release()
-    return path
 
 
 def mask_preview(frame_bgr: np.ndarray, config: TrackerConfig = TrackerConfig(),

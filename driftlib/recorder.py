@@ -12,12 +12,21 @@ frames at 30 fps). A frame with a missing marker is a gap. Samples inside a
 longer gap are not written (the format has no missing values); each gap is
 recorded in the sidecar with its start, end and the samples it cost.
 
+Board restarts: a restart of the board (a reset, a brown-out) starts its
+sequence number and ``micros()`` again; the parser marks the first frame
+after it. The recording's clock goes on one nominal sample period after the
+last sample before the restart, the restart is listed in the sidecar, and
+recording continues: it is neither 2^32 dropped samples nor an end.
+
 Rows are written in the study format as soon as their angle is known, one
 line at a time and flushed, so a crash leaves a valid file up to its last
 complete line. A sidecar ``<file>.json`` records port, rate, firmware
-version, samples written and dropped, camera frames and gaps, start time and
-whether the recording completed; it is written at the start
-(``completed: false``) and rewritten at the end.
+version, samples written and dropped, restarts, camera frames and gaps,
+start time, whether the recording completed and why it ended; it is written
+at the start (``completed: false``), rewritten at every progress line and at
+the end, also when the recording is interrupted (Ctrl-C) or fails.
+
+An existing recording is never replaced unless ``overwrite=True``.
 """
 from __future__ import annotations
 
@@ -33,7 +42,11 @@ import numpy as np
 from .frame import ADC_BITS, ADC_REFERENCE_V, counts_to_volts
 from .study import format_row
 
-__all__ = ["RecorderConfig", "RecordingSummary", "record", "record_session"]
+__all__ = ["RecorderConfig", "RecordingSummary", "RecordingExists", "check_output", "record", "record_session"]
+
+
+class RecordingExists(FileExistsError):
+    """The output file (or its sidecar) is already there and ``overwrite`` was not given."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +70,8 @@ class RecordingSummary:
     firmware_version: str | None = None
     start_time_utc: str = ""
     completed: bool = False
+    ended: str = "running"               # "duration reached", "interrupted", "stream ended", or the error
+    seconds_recorded: float = 0.0        # recording clock of the last sensor sample
     samples_written: int = 0
     samples_dropped: int = 0             # sequence gaps on the serial link
     samples_without_angle: int = 0       # inside camera gaps longer than max_interp_gap_s
@@ -68,6 +83,7 @@ class RecordingSummary:
     camera_frames_missing_marker: int = 0
     angle_gaps: list = field(default_factory=list)   # [start_s, end_s, samples]
     disconnects: list = field(default_factory=list)  # [down_s, up_s, attempts]
+    restarts: list = field(default_factory=list)     # [t_s, last seq before, first seq after]
     max_interp_gap_s: float = 0.1
 
 
@@ -77,12 +93,30 @@ def _write_sidecar(path: Path, summary: RecordingSummary) -> None:
     tmp.replace(path)
 
 
-def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = RecorderConfig(),
-           port_name: str = "", camera_name: str = "", progress=True) -> RecordingSummary:
-    """Record ``config.seconds`` of sensor and camera into ``out`` (study format) + sidecar."""
+def check_output(out: Path, overwrite: bool) -> Path:
+    """The sidecar path of ``out``; raises when ``out`` is a folder or exists and not ``overwrite``."""
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     sidecar = Path(str(out) + ".json")
+    if out.is_dir():
+        raise IsADirectoryError(f"{out} is a folder; expected an experiment file such as {out / '0.txt'}")
+    if not overwrite:
+        for path in (out, sidecar):
+            if path.exists():
+                raise RecordingExists(f"{path} already exists; pass overwrite=True (--overwrite) to replace it")
+    return sidecar
+
+
+def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = RecorderConfig(),
+           port_name: str = "", camera_name: str = "", progress=True,
+           overwrite: bool = False) -> RecordingSummary:
+    """Record ``config.seconds`` of sensor and camera into ``out`` (study format) + sidecar.
+
+    A KeyboardInterrupt or an error of the port ends the recording: what was
+    recorded stays, the sidecar says how it ended, and the exception goes on.
+    """
+    out = Path(out)
+    sidecar = check_output(out, overwrite)
+    out.parent.mkdir(parents=True, exist_ok=True)
     summary = RecordingSummary(port=port_name, camera=camera_name, max_interp_gap_s=config.max_interp_gap_s,
                                start_time_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"))
     _write_sidecar(sidecar, summary)
@@ -92,7 +126,7 @@ def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = Re
     valid_t, valid_a = [], []      # frames with both markers, trimmed as samples are written
     t_us0 = None
     last_t_us = None
-    unwrap = 0
+    offset_us = 0          # micros() wraps and board restarts, on the recording clock
     integral = 0.0
     prev = None            # (t_s, volts) of the last written row
     gap_start, gap_samples = None, 0
@@ -100,6 +134,16 @@ def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = Re
     camera_done = False
     last_print = 0.0
     host_start = time.monotonic()
+
+    def update_summary():
+        st = reader.stats
+        summary.rate_hz, summary.firmware_version = st.rate_hz, st.firmware_version
+        summary.samples_dropped, summary.checksum_errors = st.dropped_samples, st.checksum_errors
+        summary.parse_errors, summary.overlong_lines = st.parse_errors, st.overlong_lines
+        summary.garbage_bytes = st.garbage_bytes
+        summary.disconnects = [[d.down_s, d.up_s, d.attempts] for d in reader.disconnects]
+        summary.seconds_recorded = max(float(latest_sensor_t), 0.0)
+
     with out.open("w") as fh:
         def emit(t, v, p, angle, raw_angle):
             nonlocal integral, prev
@@ -143,99 +187,117 @@ def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = Re
                     gap_start = t if gap_start is None else gap_start
                     gap_samples += 1
 
-        while latest_sensor_t < config.seconds:
-            frames = reader.read_available()
-            for f in frames:
-                if t_us0 is None:
-                    t_us0 = f.t_us
-                    host_start = time.monotonic()
-                if last_t_us is not None and f.t_us < last_t_us:
-                    unwrap += 2 ** 32   # micros() wrapped (every 71.6 minutes)
-                last_t_us = f.t_us
-                t = (f.t_us + unwrap - t_us0) / 1e6
-                if t <= latest_sensor_t or t >= config.seconds:
-                    latest_sensor_t = max(latest_sensor_t, t)
-                    continue
-                latest_sensor_t = t
-                pending.append((t, float(counts_to_volts(f.a0, config.zero_counts)),
-                                f.a1 * lsb / config.pressure_v_per_bar))
-            # Read camera frames up to the newest sensor sample (plus one frame).
-            while not camera_done and t_us0 is not None and (
-                    last_cam_t is None or last_cam_t <= latest_sensor_t):
-                item = camera.read()
-                if item is None:
-                    camera_done = True
+        try:
+            while latest_sensor_t < config.seconds:
+                frames = reader.read_available()
+                for f in frames:
+                    if t_us0 is None:
+                        t_us0 = f.t_us
+                        host_start = time.monotonic()
+                    elif f.after_restart:
+                        # The board rebooted: its clock starts again. Go on one
+                        # nominal period after the last sample before the restart.
+                        period_us = 1e6 / (reader.stats.rate_hz or 30.0)
+                        offset_us = last_t_us + offset_us + period_us - f.t_us
+                        last_seq, first_seq = reader.stats.restart_seqs[-1]
+                        summary.restarts.append([round((f.t_us + offset_us - t_us0) / 1e6, 6),
+                                                 last_seq, first_seq])
+                    elif f.t_us < last_t_us:
+                        offset_us += 2 ** 32   # micros() wrapped (every 71.6 minutes)
+                    last_t_us = f.t_us
+                    t = (f.t_us + offset_us - t_us0) / 1e6
+                    if t <= latest_sensor_t or t >= config.seconds:
+                        latest_sensor_t = max(latest_sensor_t, t)
+                        continue
+                    latest_sensor_t = t
+                    pending.append((t, float(counts_to_volts(f.a0, config.zero_counts)),
+                                    f.a1 * lsb / config.pressure_v_per_bar))
+                # Read camera frames up to the newest sensor sample (plus one frame).
+                while not camera_done and t_us0 is not None and (
+                        last_cam_t is None or last_cam_t <= latest_sensor_t):
+                    item = camera.read()
+                    if item is None:
+                        camera_done = True
+                        break
+                    tc, frame = item
+                    if camera.live:
+                        tc -= host_start  # monotonic time of the frame -> recording clock
+                    obs = tracker.update(frame)
+                    summary.camera_frames += 1
+                    summary.camera_frames_missing_marker += int(obs.missing)
+                    last_cam_t, last_cam_angle = tc, obs.angle_deg
+                    if not np.isnan(obs.angle_deg):
+                        valid_t.append(tc)
+                        valid_a.append(obs.angle_deg)
+                resolve()
+                if time.monotonic() - last_print > config.progress_every_s:
+                    last_print = time.monotonic()
+                    update_summary()
+                    _write_sidecar(sidecar, summary)
+                    if progress:
+                        v_now = pending[-1][1] if pending else (prev[1] if prev else float("nan"))
+                        print(f"\r{max(latest_sensor_t, 0):6.1f}/{config.seconds:.0f} s  samples "
+                              f"{summary.samples_written}  dropped {reader.stats.dropped_samples}  "
+                              f"restarts {reader.stats.restarts}  V {v_now:+.4f}  "
+                              f"angle {last_cam_angle:6.1f} deg", end="", file=sys.stderr, flush=True)
+                if not frames and camera_done and latest_sensor_t < 0:
                     break
-                tc, frame = item
-                if camera.live:
-                    tc -= host_start  # monotonic time of the frame -> recording clock
-                obs = tracker.update(frame)
-                summary.camera_frames += 1
-                summary.camera_frames_missing_marker += int(obs.missing)
-                last_cam_t, last_cam_angle = tc, obs.angle_deg
-                if not np.isnan(obs.angle_deg):
-                    valid_t.append(tc)
-                    valid_a.append(obs.angle_deg)
-            resolve()
-            if progress and time.monotonic() - last_print > config.progress_every_s:
-                last_print = time.monotonic()
-                v_now = pending[-1][1] if pending else (prev[1] if prev else float("nan"))
-                a_now = last_cam_angle
-                print(f"\r{max(latest_sensor_t, 0):6.1f}/{config.seconds:.0f} s  samples "
-                      f"{summary.samples_written}  dropped {reader.stats.dropped_samples}  "
-                      f"V {v_now:+.4f}  angle {a_now:6.1f} deg", end="", file=sys.stderr, flush=True)
-            if not frames and camera_done and latest_sensor_t < 0:
-                break
-        resolve(final=True)
-    if gap_start is not None:
-        summary.angle_gaps.append([gap_start, None, gap_samples])
-    st = reader.stats
-    summary.rate_hz, summary.firmware_version = st.rate_hz, st.firmware_version
-    summary.samples_dropped, summary.checksum_errors = st.dropped_samples, st.checksum_errors
-    summary.parse_errors, summary.overlong_lines = st.parse_errors, st.overlong_lines
-    summary.garbage_bytes = st.garbage_bytes
-    summary.disconnects = [[d.down_s, d.up_s, d.attempts] for d in reader.disconnects]
-    summary.completed = True
-    _write_sidecar(sidecar, summary)
-    if progress:
-        print(f"\nwrote {summary.samples_written} samples to {out}", file=sys.stderr)
+            summary.ended = "duration reached" if latest_sensor_t >= config.seconds else "stream ended"
+        except KeyboardInterrupt:
+            summary.ended = "interrupted"
+            raise
+        except Exception as err:
+            summary.ended = f"{type(err).__name__}: {err}"
+            raise
+        finally:
+            resolve(final=True)
+            if gap_start is not None:
+                summary.angle_gaps.append([gap_start, None, gap_samples])
+            update_summary()
+            summary.completed = summary.ended == "duration reached"
+            _write_sidecar(sidecar, summary)
+            fh.close()
+            if summary.samples_written == 0 and not summary.completed:
+                out.unlink()  # nothing was recorded: leave no empty file to refuse the next try
+                sidecar.unlink()
+                if progress:
+                    print(file=sys.stderr)  # end the progress line
+            elif progress:
+                print(f"\nwrote {summary.samples_written} samples to {out} ({summary.ended})", file=sys.stderr)
     return summary
 
 
-def record_session(out, seconds: float, port: str | None = None, camera=None, rate_hz: float = 30.0,
-                   baud: int = 250000, emulate: bool = False, seed: int = 0, speed: float = 1.0,
-                   tracker_config=None, occlude_frames=(), progress=True) -> RecordingSummary:
-    """Open board and camera (or their emulations), record one experiment, close everything.
+def record_session(out, seconds: float, port: str, camera, rate_hz: float = 30.0, baud: int = 250000,
+                   tracker_config=None, progress=True, overwrite: bool = False,
+                   set_rate: bool = True) -> RecordingSummary:
+    """Open the board and the camera, record one experiment, close everything.
 
-    With ``emulate`` the board is :class:`driftlib.emulator.EmulatedDue` on a
-    pty streaming twin recording ``seed`` at ``speed`` x real time, and the
-    camera a synthetic video of the same recording.
+    ``port`` is a pyserial URL (or a pty path, such as an emulated board's);
+    ``camera`` a camera index, a video file, or any object with the
+    :class:`driftlib.camera.VideoSource` interface (``read``, ``close``,
+    ``live``), such as :class:`driftlib.emulator.EmulatedCamera`. With
+    ``set_rate`` the board is asked for ``rate_hz`` (``R<hz>``) first.
     """
-    import tempfile
-
     from .camera import MarkerTracker, TrackerConfig, VideoSource
-    from .emulator import emulated_rig
     from .serial_reader import SerialConfig, SerialReader
 
-    board = None
-    if emulate:
-        workdir = tempfile.mkdtemp(prefix="driftlib-emulated-")
-        port, video, board = emulated_rig(seconds, workdir, rate_hz, seed, speed, occlude_frames)
-        camera = str(video)
-        if progress:
-            print(f"emulated board on {port}, synthetic camera {video}", file=sys.stderr)
-    reader = SerialReader(SerialConfig(url=port, baudrate=baud))
-    reader.open()
-    if not emulate:
-        reader.write(b"R%d\n" % int(rate_hz))
-    camera = str(camera)
-    source = VideoSource(int(camera) if camera.isdigit() else camera, fps=rate_hz if emulate else None)
+    out = Path(out)
+    check_output(out, overwrite)  # before touching any hardware
+    if hasattr(camera, "read"):
+        source, camera_name = camera, type(camera).__name__
+    else:
+        camera_name = str(camera)
+        source = VideoSource(int(camera_name) if camera_name.isdigit() else camera_name)
     try:
-        return record(reader, source, MarkerTracker(tracker_config or TrackerConfig()), out,
-                      RecorderConfig(seconds=seconds), port_name=port, camera_name=camera,
-                      progress=progress)
+        reader = SerialReader(SerialConfig(url=port, baudrate=baud))
+        reader.open()
+        try:
+            if set_rate:
+                reader.write(b"R%d\n" % int(rate_hz))
+            return record(reader, source, MarkerTracker(tracker_config or TrackerConfig()), out,
+                          RecorderConfig(seconds=seconds), port_name=port, camera_name=camera_name,
+                          progress=progress, overwrite=overwrite)
+        finally:
+            reader.close()
     finally:
-        reader.close()
         source.close()
-        if board is not None:
-            board.stop()

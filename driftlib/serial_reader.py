@@ -10,7 +10,11 @@ all work. The reader
   ``$`` after garbage, bounds line length and counts checksum and parse
   failures and sequence gaps (dropped samples);
 - on a disconnect, closes the port and reopens it with exponential back-off,
-  recording when the link went down and came back.
+  recording when the link went down and came back;
+- raises :class:`SilentPortError` when the port gives no byte, or no valid
+  frame, for ``silent_after_s`` (a board not powered or not running the
+  sketch, the wrong port, the wrong baud rate, an old firmware), instead of
+  waiting forever.
 
 Example
 -------
@@ -34,7 +38,11 @@ import serial
 
 from .frame import MAX_FRAME_BYTES, Frame, FrameParser, ParserStats
 
-__all__ = ["SerialConfig", "SerialReader", "Disconnect"]
+__all__ = ["SerialConfig", "SerialReader", "Disconnect", "SilentPortError"]
+
+
+class SilentPortError(serial.SerialException):
+    """The port is open but gives no byte, or no valid frame, for too long."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +57,7 @@ class SerialConfig:
     reconnect_max_s: float = 5.0        # back-off doubles up to this
     give_up_after_s: float = 60.0       # stop reconnecting after this long down
     exclusive: bool = True
+    silent_after_s: float = 5.0         # no byte / no valid frame this long: SilentPortError
 
 
 @dataclass
@@ -71,6 +80,8 @@ class SerialReader:
         self.parser = FrameParser(config.max_line_bytes)
         self.port = None
         self.disconnects: list[Disconnect] = []
+        self._last_byte_s = self._last_frame_s = None
+        self._bytes_since_frame = 0
 
     @property
     def stats(self) -> ParserStats:
@@ -80,6 +91,8 @@ class SerialReader:
         """Open the port (exclusively where the platform supports it)."""
         self.port = self._opener(self.config.url, baudrate=self.config.baudrate,
                                  timeout=self.config.timeout_s, exclusive=self.config.exclusive)
+        self._last_byte_s = self._last_frame_s = self._clock()
+        self._bytes_since_frame = 0
 
     def close(self) -> None:
         if self.port is not None:
@@ -102,7 +115,31 @@ class SerialReader:
         except (serial.SerialException, OSError) as err:
             self._reconnect(err)
             return []
-        return self.parser.feed(data)
+        frames = self.parser.feed(data)
+        self._check_alive(len(data), len(frames))
+        return frames
+
+    def _check_alive(self, n_bytes: int, n_frames: int) -> None:
+        now = self._clock()
+        if n_bytes:
+            self._last_byte_s = now
+            self._bytes_since_frame += n_bytes
+        if n_frames:
+            self._last_frame_s = now
+            self._bytes_since_frame = 0
+        limit, url = self.config.silent_after_s, self.config.url
+        if now - self._last_frame_s > limit and self._bytes_since_frame:
+            st = self.stats
+            hint = ("the board sends frame version 1 (XOR check): flash firmware/driftlib_due"
+                    if st.old_format_frames else
+                    f"is the baud rate right (this reader: {self.config.baudrate})?")
+            raise SilentPortError(
+                f"{url}: {self._bytes_since_frame} bytes but no valid frame for {limit:g} s "
+                f"({st.checksum_errors} failed the CRC, {st.parse_errors} malformed); {hint}")
+        if now - self._last_byte_s > limit:
+            raise SilentPortError(
+                f"{url}: no data for {limit:g} s; is the board powered and running the driftlib "
+                f"sketch, and is this its port?")
 
     def _reconnect(self, err) -> None:
         """Reopen with exponential back-off; record the outage. Raises after ``give_up_after_s``."""

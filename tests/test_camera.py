@@ -1,6 +1,7 @@
 import numpy as np
 
-from driftlib.camera import COLOR_RANGES, MarkerTracker, TrackerConfig, VideoSource, draw_finger, mask_preview, render_video
+from driftlib.camera import COLOR_RANGES, MarkerTracker, TrackerConfig, VideoSource, mask_preview
+from driftlib.emulator import draw_finger, render_video
 from driftlib.twin import TwinConfig, draw_restart, simulate_recording
 
 

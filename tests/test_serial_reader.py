@@ -128,3 +128,34 @@ def test_reader_loses_no_valid_frame_across_a_disconnect(stream, chunk, data):
     s = reader.stats
     assert s.checksum_errors + s.parse_errors + s.overlong_lines == corrupt
     assert len(reader.disconnects) == 1 and reader.disconnects[0].up_s is not None
+
+
+@pytest.mark.parametrize("chunks, message", [
+    ([], "no data for 5 s"),
+    ([b"\x00\xff garbage at the wrong baud rate"] * 3, "bytes but no valid frame for 5 s"),
+    ([b"$12,400000,2051,1203*2D\n"] * 3, "frame version 1"),
+])
+def test_silent_or_garbled_port_is_a_named_error(chunks, message):
+    now = [0.0]
+
+    def opener(url, **kwargs):
+        return FlakyPort(chunks)
+
+    reader = SerialReader(SerialConfig(url="fake://"), opener=opener, clock=lambda: now[0])
+    reader.open()
+    with pytest.raises(serial.SerialException, match=message):
+        for _ in range(100):  # one read per 0.1 s, as the timeout paces them
+            reader.read_available()
+            now[0] += 0.1
+    assert now[0] <= 5.2
+
+
+def test_frames_keep_a_slow_port_alive():
+    now = [0.0]
+    reader = SerialReader(SerialConfig(url="fake://"), opener=lambda url, **kw: FlakyPort([_frames([k]) for k in range(1, 200)]),
+                          clock=lambda: now[0])
+    reader.open()
+    for _ in range(199):
+        reader.read_available()
+        now[0] += 1.0  # one frame a second: slow, but never silent for 5 s
+    assert reader.stats.frames == 199

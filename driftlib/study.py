@@ -15,6 +15,13 @@ columns ``input_columns`` names, in that order.
 Every reader error is a :class:`StudyFormatError` naming the file, the line
 and the column (1-based, as an editor shows them) and what was expected.
 
+The reader accepts what common exports add around the numbers: a UTF-8 byte
+order mark, one header row of the authors' or our column names, a trailing
+comma on a row, blank lines at the end. It rejects what would poison a
+study: text that is not UTF-8, a value whose magnitude no sensor of this
+kind reads (``MAX_ABS_VALUE``; such a value overflows the loop areas that
+choose the base), duplicate experiment ids, a non-positive sample rate.
+
 Example
 -------
 >>> import tempfile, numpy as np, pandas as pd
@@ -58,6 +65,9 @@ UNITS = {"time_s": "s", "pressure_bar": "bar", "integrated_voltage_vs": "V*s",
          "voltage_v": "V", "angle_deg": "deg", "angle_extra_deg": "deg",
          "pressure_extra_bar": "bar"}
 
+#: Largest magnitude accepted in a column (time may be an absolute clock, up to 1e12 s).
+MAX_ABS_VALUE = 1e6
+MAX_ABS_TIME_S = 1e12
 DEFAULT_MIN_SAMPLES = 200  # one pulse cycle: the replay buffer and drift gate need this much
 
 
@@ -161,19 +171,23 @@ def read_experiment(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES,
     path = Path(path)
     if not path.is_file():
         raise StudyFormatError("experiment file is missing", path)
-    text = path.read_text()
-    lines = text.splitlines()
+    lines = _decode(path).splitlines()
     if not any(line.strip() for line in lines):
         raise StudyFormatError("file is empty; expected rows of 7 comma-separated numbers", path)
+    last = max(i for i, line in enumerate(lines) if line.strip())  # blank lines after it are harmless
+    header_names = [{n.lower() for n in names}, {n.lower() for n in AUTHOR_COLUMNS + tuple(extra_columns)}]
     rows = []
     previous_time = -math.inf
-    for number, line in enumerate(lines, start=1):
+    for number, line in enumerate(lines[: last + 1], start=1):
         if not line.strip():
-            if number == len(lines):
-                continue  # a trailing blank line is harmless
             raise StudyFormatError(f"blank line; expected {len(names)} comma-separated numbers",
                                    path, number)
         cells = line.split(",")
+        if len(cells) == len(names) + 1 and not cells[-1].strip():
+            cells = cells[:-1]  # a trailing comma, as some spreadsheets export
+        if number == 1 and len(cells) == len(names) and \
+                {c.strip().strip('"').lower() for c in cells} in header_names:
+            continue  # one header row of column names
         if len(cells) != len(names):
             raise StudyFormatError(
                 f"expected {len(names)} comma-separated columns, found {len(cells)}", path, number)
@@ -187,6 +201,10 @@ def read_experiment(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES,
             if not math.isfinite(value):
                 raise StudyFormatError(f"expected a finite number, found {cell.strip()!r}",
                                        path, number, col)
+            limit = MAX_ABS_TIME_S if col == 1 else MAX_ABS_VALUE
+            if abs(value) > limit:
+                raise StudyFormatError(f"expected a magnitude of at most {limit:g}, found {cell.strip()!r}",
+                                       path, number, col)
             values.append(value)
         if values[0] <= previous_time:
             raise StudyFormatError(
@@ -198,6 +216,19 @@ def read_experiment(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES,
         raise StudyFormatError(f"too few samples: {len(rows)} rows, expected at least "
                                f"{min_samples}", path)
     return pd.DataFrame(np.array(rows, dtype=float), columns=names)
+
+
+def _decode(path: Path) -> str:
+    """The file's text (UTF-8, a leading byte order mark dropped); a located error otherwise."""
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        column = err.start - (data.rfind(b"\n", 0, err.start) + 1) + 1
+        raise StudyFormatError(f"byte 0x{data[err.start]:02X} is not UTF-8 text; expected ASCII numbers "
+                               "(re-export the file as UTF-8 or plain CSV)", path, line, column) from None
+    return text[1:] if text.startswith("\ufeff") else text
 
 
 def write_experiment(frame: pd.DataFrame, path: str | Path) -> None:
@@ -252,8 +283,19 @@ def _read_meta(root: Path) -> StudyMeta:
     if unknown:
         raise StudyFormatError(f"unknown keys {sorted(unknown)}; expected some of {sorted(known)}",
                                meta_path)
+    if not isinstance(raw["experiments"], list) or not all(isinstance(e, (str, int)) and not isinstance(e, bool)
+                                                          for e in raw["experiments"]):
+        raise StudyFormatError(f'"experiments" must be a list of ids (strings), got {raw["experiments"]!r}',
+                               meta_path)
     meta = StudyMeta(**raw)
     meta.experiments = [str(e) for e in meta.experiments]
+    duplicates = sorted({e for e in meta.experiments if meta.experiments.count(e) > 1})
+    if duplicates:
+        raise StudyFormatError(f'"experiments" lists {duplicates} more than once; each id must be unique',
+                               meta_path)
+    rate = meta.sample_rate_hz
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0:
+        raise StudyFormatError(f'"sample_rate_hz" must be a positive number, got {rate!r}', meta_path)
     if not isinstance(meta.input_columns, list) or not meta.input_columns \
             or not all(isinstance(c, str) for c in meta.input_columns) \
             or len(set(meta.input_columns)) != len(meta.input_columns):

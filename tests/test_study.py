@@ -144,3 +144,77 @@ def test_extra_input_channels_round_trip_and_are_checked(tmp_path):
         (tmp_path / "s" / "study.json").write_text(json.dumps({**raw, "input_columns": bad}))
         with pytest.raises(StudyFormatError, match="input_columns"):
             load_study(tmp_path / "s")
+
+
+ROW2 = "0.007195,0.00162,0.000020,0.0040,1.995524,0.726853,0.008696"
+
+
+@pytest.mark.parametrize("name, data", [
+    ("utf-8 byte order mark", ("\ufeff" + GOOD + "\n" + ROW2 + "\n").encode()),
+    ("our header", (",".join(COLUMNS) + "\n" + GOOD + "\n" + ROW2 + "\n").encode()),
+    ("authors' header", ('"idx","pressure","sensor_integrated_voltage","sensor_real_voltage",'
+                         '"bending_angle","angle_extra","pressure_extra"\n' + GOOD + "\n" + ROW2 + "\n").encode()),
+    ("trailing blank lines", (GOOD + "\n" + ROW2 + "\n\n\n  \n").encode()),
+    ("trailing commas", (GOOD + ",\n" + ROW2 + ",\n").encode()),
+    ("windows line ends, bom and header", ("\ufeff" + ",".join(COLUMNS) + "\r\n" + GOOD + "\r\n" + ROW2 + "\r\n").encode()),
+])
+def test_common_exports_are_read(tmp_path, name, data):
+    path = tmp_path / "0.txt"
+    path.write_bytes(data)
+    frame = read_experiment(path, min_samples=2)
+    assert frame["voltage_v"].tolist() == [0.0024, 0.0040], name
+
+
+@pytest.mark.parametrize("data, line, column, words", [
+    ((GOOD + "\n" + "0.007,0.0016,0.00002,0.004\xb5,1.99,0.72,0.008\n").encode("latin-1"), 2, 27, "byte 0xB5 is not UTF-8"),
+    ((GOOD + "\n" + ROW2.replace("0.0040", "1e308") + "\n").encode(), 2, 4, "magnitude of at most 1e+06"),
+    ((GOOD + "\n" + "idx,pressure,x,y,z,w,v\n").encode(), 2, 1, "expected a number, found 'idx'"),
+])
+def test_garbage_is_refused_with_its_place(tmp_path, data, line, column, words):
+    path = tmp_path / "0.txt"
+    path.write_bytes(data)
+    with pytest.raises(StudyFormatError) as err:
+        read_experiment(path, min_samples=1)
+    assert (err.value.line, err.value.column) == (line, column) and words in str(err.value)
+    assert str(path) in str(err.value)
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"experiments": ["0", "1", "1", "2"]}, "lists ['1'] more than once"),
+    ({"sample_rate_hz": -30}, '"sample_rate_hz" must be a positive number, got -30'),
+    ({"sample_rate_hz": "thirty"}, "got 'thirty'"),
+    ({"sample_rate_hz": 0}, "positive number, got 0"),
+    ({"experiments": "012"}, '"experiments" must be a list'),
+])
+def test_bad_study_json_is_refused(tmp_path, small_study, change, words):
+    copy = shutil.copytree(small_study, tmp_path / "s")
+    meta = json.loads((copy / "study.json").read_text())
+    meta.update(change)
+    (copy / "study.json").write_text(json.dumps(meta))
+    with pytest.raises(StudyFormatError, match="study.json") as err:
+        load_study(copy)
+    assert words in str(err.value)
+
+
+def test_twin_refuses_a_non_empty_folder_unless_overwrite(tmp_path):
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    out = tmp_path / "study"
+
+    def twin(*args):
+        return subprocess.run([sys.executable, "-m", "driftlib", "twin", "--scenario", "small", "--out", str(out),
+                               *args], cwd=ROOT, capture_output=True, text=True)
+
+    assert twin("--experiments", "4").returncode == 0
+    refused = twin()
+    assert refused.returncode == 1 and "not empty; pass --overwrite" in refused.stderr
+    assert refused.stderr.count("\n") == 1
+    assert twin("--overwrite").returncode == 0
+    study = load_study(out)  # the older, larger study left no stale file behind
+    assert study.meta.experiments == ["0", "1", "2"]
+    (out / "notes.txt").write_text("mine")
+    foreign = twin("--overwrite")
+    assert foreign.returncode == 1 and "notes.txt" in foreign.stderr and (out / "notes.txt").exists()

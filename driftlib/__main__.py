@@ -172,6 +172,31 @@ def _import(args) -> int:
     return 0
 
 
+def _fit(args) -> int:
+    from .methods import get_method
+    from .saved_model import fit_model
+    from .strategies import run_config
+    from .study import load_study
+
+    try:
+        get_method(args.method)
+    except ValueError as err:
+        print(f"fit: --method: {err}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:  # before minutes of training
+        print(f"fit: {out} already exists; pass --overwrite to replace the model in it", file=sys.stderr)
+        return 1
+    study = load_study(args.data)
+    config = run_config(study, smoke=args.smoke)
+    model = fit_model(study, args.method, config, seed=args.seed,
+                      progress=lambda message: print(message, file=sys.stderr, flush=True))
+    model.save(out, overwrite=args.overwrite)
+    errors = ", ".join(f"{e} {v:.2f}" for e, v in model.fit_rmse_deg.items())
+    print(f"saved {args.method} to {out}; final model's RMSE (deg) on each test recording: {errors}")
+    return 0
+
+
 def _bench(args) -> int:
     from .bench import main as bench_main
 
@@ -232,6 +257,15 @@ def main(argv=None) -> int:
     bench.add_argument("--compare-plain", action="store_true",
                        help="also time one adaptive task with the plain PyTorch loop")
     bench.set_defaults(func=_bench)
+
+    fit = sub.add_parser("fit", help="train a method over a study's sessions and save the final model")
+    fit.add_argument("--data", type=_study_folder, required=True, help="study folder")
+    fit.add_argument("--method", required=True, help="a registered method that trains a network (e.g. cl)")
+    fit.add_argument("--out", type=Path, required=True, help="model folder to write")
+    fit.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
+    fit.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
+    fit.add_argument("--overwrite", action="store_true", help="replace the model already in --out")
+    fit.set_defaults(func=_fit)
 
     rec = sub.add_parser("record", help="record one experiment from the board and the camera")
     rec.add_argument("--port", help="pyserial URL: /dev/ttyACM0, COM3, socket://host:port, loop://")

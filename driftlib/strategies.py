@@ -150,6 +150,10 @@ class MethodResult:
     gate: list = field(default_factory=list)     # (task, trained?, distances)
     train_seconds: list = field(default_factory=list)
     labelled: list = field(default_factory=list)  # labelled samples consumed per task
+    # What it takes to use the final model and to go on learning with it
+    # (driftlib.saved_model): {"model", "state", "buffer", "gate"}; None for
+    # methods whose prediction is not one network's (the input corrections).
+    final: dict | None = None
 
 
 class TrialSeeds:

@@ -117,23 +117,36 @@ class ContinualMethod(Method):
         for t in range(1, n):
             ctx.t = t
             start = time.perf_counter()
-            trained = True
+            trained, distances = self.learn(net, ctx, gate)
             if gate is not None:
-                decision = gate.update(tasks[t].train_voltage_v)
-                gate_log.append((t, decision.drift_detected, decision.distances))
-                trained = decision.drift_detected
-            if trained:
-                self.adapt(net, ctx)
-                if gate is not None:
-                    buffer.add(tasks[t].train_voltage_v, tasks[t].train_angle_deg)
-                    gate.remember(tasks[t].train_voltage_v)
+                gate_log.append((t, trained, distances))
             labelled.append(len(tasks[t].train_angle_deg) if trained else 0)
             seconds.append(time.perf_counter() - start)
             matrix[t] = evaluate(net, tasks)
             progress(f"{self.name}: task {t} {'trained' if trained else 'skipped by the gate'} "
                      f"in {seconds[-1]:.1f} s, RMSE on it {matrix[t, t]:.2f} deg")
         return MethodResult(self.name, matrix, [predict(net, t.test_voltage_v) for t in tasks],
-                            losses, gate_log, seconds, labelled)
+                            losses, gate_log, seconds, labelled,
+                            final={"model": net, "state": ctx.state, "buffer": buffer, "gate": gate})
+
+    def learn(self, net, ctx: Context, gate) -> tuple[bool, tuple]:
+        """Task ``ctx.t``: ask the gate (if any), adapt if it lets the task through, remember it.
+
+        Returns (trained, the gate's distances). Shared by :meth:`run` and by
+        a saved model that goes on learning (:meth:`driftlib.saved_model.SavedModel.learn`).
+        """
+        task = ctx.task
+        distances = ()
+        if gate is not None:
+            decision = gate.update(task.train_voltage_v)
+            distances = decision.distances
+            if not decision.drift_detected:
+                return False, distances
+        self.adapt(net, ctx)
+        if gate is not None:
+            ctx.buffer.add(task.train_voltage_v, task.train_angle_deg)
+            gate.remember(task.train_voltage_v)
+        return True, distances
 
 
 class InputCorrection(Method):

@@ -63,7 +63,8 @@ class Baseline(Method):
         progress(f"{self.name}: task 0 trained in {shared.seconds['naive']:.1f} s")
         return MethodResult(self.name, np.tile(row, (n, 1)), [predict(net, t.test_voltage_v) for t in tasks],
                             list(shared.losses["naive"]), [], [shared.seconds["naive"]] + [0.0] * (n - 1),
-                            [len(tasks[0].train_angle_deg)] + [0] * (n - 1))
+                            [len(tasks[0].train_angle_deg)] + [0] * (n - 1),
+                            final={"model": net, "state": {}, "buffer": None, "gate": None})
 
 
 class TransferLearning(ContinualMethod):

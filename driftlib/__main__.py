@@ -197,6 +197,63 @@ def _fit(args) -> int:
     return 0
 
 
+def _live(args) -> int:
+    from .live import LiveConfig, LiveSession, inference_benchmark
+    from .saved_model import load_model
+
+    model = load_model(args.model, input_channels=1)
+    if args.benchmark:
+        result = inference_benchmark(model.net, args.samples)
+        print(f"per-sample inference on one core: {result['mean_us']} us mean, {result['p99_us']} us p99, "
+              f"{result['rate_khz']} kHz ({result['samples']} samples, LSTM state carried on)")
+        return 0
+    if (args.port is None) == (not args.emulate):
+        print("live: give --port URL or --emulate (one of them)", file=sys.stderr)
+        return 2
+    from .camera import MarkerTracker, VideoSource
+    from .serial_reader import SerialConfig, SerialReader
+
+    rig = None
+    if args.emulate:
+        from .emulator import emulated_rig
+
+        restart = args.restart_at_s if args.restart_at_s is not None else args.seconds / 2
+        rig = emulated_rig(args.seconds, model.sample_rate_hz, args.seed, args.speed,
+                           restart_at_s=restart if restart > 0 else None)
+        print(f"emulated board on {rig.port} (twin seed {args.seed}, restarted at {restart:g} s)", file=sys.stderr)
+    port = rig.port if rig else args.port
+    camera = None
+    if args.camera == "emulated":
+        if rig is None:
+            print("live: --camera emulated needs --emulate", file=sys.stderr)
+            return 2
+        camera = rig.camera
+    elif args.camera is not None:
+        camera = VideoSource(int(args.camera) if args.camera.isdigit() else args.camera)
+    reader = SerialReader(SerialConfig(url=port, baudrate=args.baud))
+    try:
+        session = LiveSession(model, reader, args.out, LiveConfig(seconds=args.seconds), camera=camera,
+                              tracker=MarkerTracker() if camera is not None else None, overwrite=args.overwrite)
+        reader.open()
+        if rig is None:
+            reader.write(b"R%d\n" % int(round(model.sample_rate_hz)))
+        summary = session.run()
+    except KeyboardInterrupt:
+        print(f"live: interrupted; the stream and the estimates so far are in {args.out}", file=sys.stderr)
+        return 130
+    finally:
+        reader.close()
+        if camera is not None:
+            camera.close()
+        if rig is not None:
+            rig.stop()
+    rate = summary["inference_khz"]
+    print(f"{summary['samples']} samples, {summary['restarts']} board restart(s), "
+          f"{sum('alarm' in e for _, e in summary['events'])} drift alarm(s); inference "
+          f"{rate:.1f} kHz per sample; written to {args.out}" if rate else f"no samples; see {args.out}")
+    return 0
+
+
 def _bench(args) -> int:
     from .bench import main as bench_main
 
@@ -267,6 +324,25 @@ def main(argv=None) -> int:
     fit.add_argument("--overwrite", action="store_true", help="replace the model already in --out")
     fit.set_defaults(func=_fit)
 
+    live = sub.add_parser("live", help="angle estimates on the board's stream with a saved model")
+    live.add_argument("--model", type=Path, required=True, help="model folder written by fit")
+    live.add_argument("--port", help="pyserial URL of the board: /dev/ttyACM0, COM3, socket://host:port")
+    live.add_argument("--emulate", action="store_true", help="an emulated board playing a twin session")
+    live.add_argument("--camera", default=None,
+                      help="camera index or video file (or 'emulated' with --emulate): labels to adapt with")
+    live.add_argument("--seconds", type=POSITIVE, default=None, help="stop after this much stream time "
+                      "(default: until Ctrl-C; 60 with --emulate)")
+    live.add_argument("--out", type=Path, default=Path("live.csv"), help="CSV of the stream and the estimates")
+    live.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    live.add_argument("--baud", type=POSITIVE_INT, default=250000)
+    live.add_argument("--seed", type=NON_NEGATIVE_INT, default=0, help="twin seed (with --emulate)")
+    live.add_argument("--speed", type=POSITIVE, default=1.0, help="emulation pace, x real time")
+    live.add_argument("--restart-at-s", type=_number(float, 0, strict=False), default=None,
+                      help="with --emulate: restart the emulated rig then (default: half-way; 0: never)")
+    live.add_argument("--benchmark", action="store_true", help="only time per-sample inference and exit")
+    live.add_argument("--samples", type=POSITIVE_INT, default=20000, help="samples of --benchmark")
+    live.set_defaults(func=_live)
+
     rec = sub.add_parser("record", help="record one experiment from the board and the camera")
     rec.add_argument("--port", help="pyserial URL: /dev/ttyACM0, COM3, socket://host:port, loop://")
     rec.add_argument("--camera", help="camera index (0, 1, ...) or a video file")
@@ -281,6 +357,8 @@ def main(argv=None) -> int:
     rec.set_defaults(func=_record)
 
     args = parser.parse_args(argv)
+    if args.command == "live" and args.emulate and args.seconds is None:
+        args.seconds = 60.0
     if os.environ.get("DRIFTLIB_DEBUG"):
         return args.func(args)
     import serial

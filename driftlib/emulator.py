@@ -42,7 +42,7 @@ import pandas as pd
 from .frame import ADC_BITS, ADC_REFERENCE_V, encode_banner, encode_frame
 from .geometry import marker_positions_px
 
-__all__ = ["EmulatedDue", "EmulatedCamera", "EmulatedRig", "emulated_rig", "emulated_recording",
+__all__ = ["EmulatedDue", "EmulatedCamera", "EmulatedRig", "emulated_rig", "emulated_recording", "serve_recording",
            "draw_finger", "render_video", "PRESSURE_V_PER_BAR"]
 
 FIRMWARE_VERSION = "2.0.0-emulated"
@@ -211,9 +211,20 @@ def emulated_rig(seconds: float, rate_hz: float = 30.0, seed: int = 0, speed: fl
     True
     """
     recording, cut = emulated_recording(seconds, rate_hz, seed, restart_at_s)
-    board = EmulatedDue(recording, rate_hz, restarts_at=() if cut is None else (cut,))
+    return serve_recording(recording, rate_hz, speed, () if cut is None else (cut,), occlude_frames)
+
+
+def serve_recording(recording: pd.DataFrame, rate_hz: float = 30.0, speed: float = 1.0, restarts_at=(),
+                    occlude_frames=()) -> EmulatedRig:
+    """Play any recording (study columns) through an emulated board and camera.
+
+    ``restarts_at``: sample indices where the board reboots (e.g. where two
+    sessions' recordings were joined).
+    """
+    board = EmulatedDue(recording, rate_hz, restarts_at=restarts_at)
     camera = EmulatedCamera(recording["angle_deg"].to_numpy(), fps=rate_hz, occlude_frames=occlude_frames)
-    return EmulatedRig(board.serve_pty(speed), camera, board, recording, cut)
+    first = min(restarts_at) if len(restarts_at) else None
+    return EmulatedRig(board.serve_pty(speed), camera, board, recording, first)
 
 
 def draw_finger(angle_deg: float, size=(480, 360), origin_px=(240.0, 40.0),

@@ -14,9 +14,9 @@ recorded in the sidecar with its start, end and the samples it cost.
 
 Board restarts: a restart of the board (a reset, a brown-out) starts its
 sequence number and ``micros()`` again; the parser marks the first frame
-after it. The recording's clock goes on one nominal sample period after the
-last sample before the restart, the restart is listed in the sidecar, and
-recording continues: it is neither 2^32 dropped samples nor an end.
+after it and :class:`driftlib.clock.BoardClock` goes on one nominal sample
+period after the last sample before it. The restart is listed in the
+sidecar and recording continues: it is neither 2^32 dropped samples nor an end.
 
 Rows are written in the study format as soon as their angle is known, one
 line at a time and flushed, so a crash leaves a valid file up to its last
@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .clock import BoardClock
 from .frame import ADC_BITS, ADC_REFERENCE_V, counts_to_volts
 from .study import format_row
 
@@ -124,9 +125,7 @@ def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = Re
     pending = []           # sensor samples waiting for their angle: (t_s, volts, bar)
     last_cam_t, last_cam_angle = None, float("nan")   # newest camera frame (recording clock)
     valid_t, valid_a = [], []      # frames with both markers, trimmed as samples are written
-    t_us0 = None
-    last_t_us = None
-    offset_us = 0          # micros() wraps and board restarts, on the recording clock
+    clock = BoardClock()   # micros() wraps and board restarts, on the recording clock
     integral = 0.0
     prev = None            # (t_s, volts) of the last written row
     gap_start, gap_samples = None, 0
@@ -191,21 +190,12 @@ def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = Re
             while latest_sensor_t < config.seconds:
                 frames = reader.read_available()
                 for f in frames:
-                    if t_us0 is None:
-                        t_us0 = f.t_us
+                    if not clock.started:
                         host_start = time.monotonic()
-                    elif f.after_restart:
-                        # The board rebooted: its clock starts again. Go on one
-                        # nominal period after the last sample before the restart.
-                        period_us = 1e6 / (reader.stats.rate_hz or 30.0)
-                        offset_us = last_t_us + offset_us + period_us - f.t_us
+                    t = clock.time_s(f, reader.stats.rate_hz)
+                    if f.after_restart:
                         last_seq, first_seq = reader.stats.restart_seqs[-1]
-                        summary.restarts.append([round((f.t_us + offset_us - t_us0) / 1e6, 6),
-                                                 last_seq, first_seq])
-                    elif f.t_us < last_t_us:
-                        offset_us += 2 ** 32   # micros() wrapped (every 71.6 minutes)
-                    last_t_us = f.t_us
-                    t = (f.t_us + offset_us - t_us0) / 1e6
+                        summary.restarts.append([t, last_seq, first_seq])
                     if t <= latest_sensor_t or t >= config.seconds:
                         latest_sensor_t = max(latest_sensor_t, t)
                         continue
@@ -213,7 +203,7 @@ def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = Re
                     pending.append((t, float(counts_to_volts(f.a0, config.zero_counts)),
                                     f.a1 * lsb / config.pressure_v_per_bar))
                 # Read camera frames up to the newest sensor sample (plus one frame).
-                while not camera_done and t_us0 is not None and (
+                while not camera_done and clock.started and (
                         last_cam_t is None or last_cam_t <= latest_sensor_t):
                     item = camera.read()
                     if item is None:

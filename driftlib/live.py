@@ -1,0 +1,385 @@
+"""The calibrated finger in use: per-sample angle estimates on the board's stream, without the camera.
+
+:class:`StreamingEstimator` runs the saved network one sample at a time,
+carrying the LSTM's hidden and cell state from each sample to the next (the
+offline :func:`driftlib.network.predict` runs a recording as one sequence
+from a zero state, so both give the same angles, to float32 rounding). One
+step is a handful of small matrix-vector products in NumPy: no autograd,
+no batching, no 128-sample windows.
+
+:class:`StreamGate` is the drift gate on the unlabelled stream: every
+``check_every_samples`` it compares the last ``window_samples`` of the
+voltage with every signal in the model's gate buffer (the 1-D Wasserstein
+distance of the paper's gate) and raises an alarm when the smallest
+distance stays above its threshold for ``patience`` checks in a row. The
+threshold is calibrated on the model's own sessions: the largest distance
+any window of a learnt session has to the buffer, times ``margin``; a
+signal like the ones the model learnt never raises it.
+
+:class:`LiveSession` ties a serial port (and optionally a camera) to both:
+each frame becomes one row of the output file (time, voltage, pressure,
+estimate, the camera's angle when there is one, the gate's distance, any
+event); a board restart is reported as such. With a camera, after an
+alarm or a restart it collects one session of labelled samples and adapts
+a copy of the model in a background thread, then swaps the new weights in
+without stopping the stream (the LSTM's state carries on).
+
+Example
+-------
+>>> import numpy as np
+>>> from driftlib.network import DriftNet, predict
+>>> net = DriftNet.create(seed=0)
+>>> voltage = np.sin(np.linspace(0, 6, 300)) * 0.3
+>>> est = StreamingEstimator(net)
+>>> stream = np.array([est.step(v) for v in voltage])
+>>> bool(np.allclose(stream, predict(net, voltage), atol=1e-4))
+True
+"""
+from __future__ import annotations
+
+import copy
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .gate import signal_distance
+
+__all__ = ["StreamingEstimator", "StreamGate", "LiveConfig", "LiveSession", "inference_benchmark"]
+
+
+def _sigmoid(x):
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+class StreamingEstimator:
+    """Angle (deg) per voltage sample from a :class:`~driftlib.network.DriftNet`, state carried on."""
+
+    def __init__(self, net):
+        self.load(net)
+        self.reset()
+
+    def load(self, net) -> None:
+        """Use ``net``'s weights from the next sample on (one atomic swap; the state is kept)."""
+        lstm, lin = net.static.lstm, net.static.linear
+        dyn = net.dynamic
+
+        def a(t):
+            return t.detach().cpu().numpy().astype(np.float32).copy()
+
+        self.hidden = lstm.hidden_size
+        self._weights = (a(lstm.weight_ih_l0), a(lstm.weight_hh_l0), a(lstm.bias_ih_l0 + lstm.bias_hh_l0),
+                         a(lin.weight), a(lin.bias), a(dyn.hidden.weight), a(dyn.hidden.bias),
+                         a(dyn.out.weight)[0], float(dyn.out.bias.detach()[0]))
+        self.input_channels = self._weights[0].shape[1]
+
+    def reset(self) -> None:
+        """Back to the zero state an offline prediction starts from."""
+        self.h = np.zeros(self.hidden, np.float32)
+        self.c = np.zeros(self.hidden, np.float32)
+
+    def step(self, voltage_v) -> float:
+        """One sample (a number, or C numbers) -> the angle (deg); the state moves on."""
+        w_ih, w_hh, b, w_f, b_f, w_1, b_1, w_2, b_2 = self._weights
+        n = self.hidden
+        x = np.asarray(voltage_v, np.float32).reshape(-1)
+        gates = w_ih @ x + w_hh @ self.h + b  # PyTorch's gate order: input, forget, cell, output
+        sig = _sigmoid(gates)
+        self.c = sig[n:2 * n] * self.c + sig[:n] * np.tanh(gates[2 * n:3 * n])
+        self.h = sig[3 * n:] * np.tanh(self.c)
+        features = np.maximum(w_f @ self.h + b_f, 0.0)
+        return float(w_2 @ np.maximum(w_1 @ features + b_1, 0.0) + b_2)
+
+
+@dataclass
+class StreamGate:
+    """Drift alarm on the unlabelled stream: sliding window against the gate's buffered signals.
+
+    ``references``: the buffered signals (volts) the model knows. ``update``
+    returns the smallest distance (V) when it checked, else None; ``alarm``
+    is True while the last ``patience`` checks were all above the threshold.
+    """
+
+    references: list
+    window_samples: int = 200
+    check_every_samples: int = 30
+    patience: int = 3
+    margin: float = 1.25
+    threshold_v: float | None = None
+    recent: deque = field(init=False, repr=False)
+    above: int = field(default=0, init=False)
+    seen: int = field(default=0, init=False)
+
+    def __post_init__(self):
+        if not self.references:
+            raise ValueError("StreamGate needs at least one reference signal")
+        self.references = [np.asarray(r, float) for r in self.references]
+        self.recent = deque(maxlen=self.window_samples)
+        if self.threshold_v is None:
+            self.threshold_v = self.calibrate(self.references)
+
+    def distance(self, window) -> float:
+        return min(signal_distance(window, r) for r in self.references)
+
+    def calibrate(self, sessions) -> float:
+        """``margin`` x the largest distance of any window of ``sessions`` to the references."""
+        worst = 0.0
+        for signal in sessions:
+            signal = np.asarray(signal, float)
+            for start in range(0, max(len(signal) - self.window_samples, 0) + 1, self.check_every_samples):
+                worst = max(worst, self.distance(signal[start:start + self.window_samples]))
+        return self.margin * worst
+
+    @property
+    def alarm(self) -> bool:
+        return self.above >= self.patience
+
+    def update(self, voltage_v) -> float | None:
+        self.recent.append(voltage_v)
+        self.seen += 1
+        if len(self.recent) < self.window_samples or self.seen % self.check_every_samples:
+            return None
+        d = self.distance(np.asarray(self.recent, float))
+        self.above = self.above + 1 if d > self.threshold_v else 0
+        return d
+
+    def reset(self) -> None:
+        """Forget the stream (after the model has adapted to it)."""
+        self.recent.clear()
+        self.above = 0
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """How long to run, how to read the counts, and when to adapt.
+
+    seconds : stop after this much stream time (None: until Ctrl-C).
+    zero_counts, pressure_v_per_bar : as :class:`driftlib.recorder.RecorderConfig`.
+    adapt : with a camera, collect one session of labelled samples after an
+        alarm or a board restart and adapt the model on it in the background.
+    max_interp_gap_s : longest camera gap the angle is interpolated across.
+    """
+
+    seconds: float | None = None
+    zero_counts: float = 2048
+    pressure_v_per_bar: float = 3.0
+    adapt: bool = True
+    max_interp_gap_s: float = 0.1
+    progress_every_s: float = 0.5
+    gate_window_samples: int = 200
+    gate_check_every_samples: int = 30
+
+
+COLUMNS = ("time_s", "voltage_v", "pressure_bar", "angle_deg_estimate", "angle_deg_camera", "gate_distance_v",
+           "event")
+
+
+class LiveSession:
+    """One live session: a reader of frames, a saved model, optionally a camera and tracker.
+
+    ``reader`` is a :class:`driftlib.serial_reader.SerialReader` (any port);
+    ``camera`` anything with the :class:`driftlib.camera.VideoSource`
+    interface, with ``tracker`` a :class:`driftlib.camera.MarkerTracker`.
+    """
+
+    def __init__(self, model, reader, out: str | Path, config: LiveConfig = LiveConfig(), camera=None,
+                 tracker=None, progress=True, overwrite: bool = False):
+        from .frame import ADC_BITS, ADC_REFERENCE_V
+
+        if model.input_channels != 1:
+            raise ValueError(f"live reads one sensor channel (A0); the model reads {model.input_channels} "
+                             f"({', '.join(model.input_columns)})")
+        self.out = Path(out)
+        if self.out.is_dir():
+            raise IsADirectoryError(f"{self.out} is a folder; expected a file such as {self.out / 'live.csv'}")
+        if self.out.exists() and not overwrite:
+            raise FileExistsError(f"{self.out} already exists; pass --overwrite to replace it")
+        self.model, self.reader, self.config = model, reader, config
+        self.camera, self.tracker, self.progress = camera, tracker, progress
+        self.estimator = StreamingEstimator(model.net)
+        references = model.gate.buffered if model.gate is not None and model.gate.buffered else \
+            [s.train_voltage_v for s in model.sessions[:1]]
+        self.gate = StreamGate(references, config.gate_window_samples, config.gate_check_every_samples)
+        self.gate.threshold_v = self.gate.calibrate([s.train_voltage_v for s in model.sessions] or references)
+        self._lsb = ADC_REFERENCE_V / 2 ** ADC_BITS
+        self.events: list[tuple[float, str]] = []
+        self.samples = 0
+        self.step_seconds = 0.0
+        self._collect: list | None = None       # (voltage, angle) of the session being collected
+        self._thread: threading.Thread | None = None
+        self._adapted = None                     # a model adapted in the background, to swap in
+        self._lock = threading.Lock()
+
+    # Events -------------------------------------------------------------------------------
+    def _event(self, t: float, text: str) -> str:
+        self.events.append((t, text))
+        if self.progress:
+            print(f"\n[{t:7.1f} s] {text}", file=sys.stderr, flush=True)
+        return text
+
+    def _start_collecting(self, t, why):
+        if self.camera is None or not self.config.adapt or self._collect is not None or self._thread:
+            return ""
+        self._collect = []
+        return self._event(t, f"{why}: collecting {self._session_samples()} labelled samples to adapt")
+
+    def _session_samples(self) -> int:
+        """Labelled samples of one session: as many as the model's sessions had (at most max_samples)."""
+        longest = max((len(s.train_angle_deg) for s in self.model.sessions), default=self.model.config.max_samples)
+        return min(self.model.config.max_samples, longest)
+
+    def _adapt_in_background(self, t, voltage, angle):
+        def work():
+            start = time.perf_counter()
+            candidate = copy.deepcopy(self.model)
+            trained = candidate.learn(voltage, angle, experiment=f"live@{t:.0f}s")
+            with self._lock:
+                self._adapted = (candidate, trained, time.perf_counter() - start)
+
+        self._thread = threading.Thread(target=work, daemon=True, name="driftlib-adapt")
+        self._thread.start()
+        self._event(t, f"adapting {self.model.method} on {len(voltage)} labelled samples in the background")
+
+    def _swap_if_ready(self, t) -> str:
+        with self._lock:
+            ready, self._adapted = self._adapted, None
+        if ready is None:
+            return ""
+        candidate, trained, seconds = ready
+        self._thread = None
+        if not trained:
+            return self._event(t, f"the model's gate found the new session known; kept the model ({seconds:.1f} s)")
+        self.model = candidate
+        self.estimator.load(candidate.net)
+        self.gate.references = list(candidate.gate.buffered) if candidate.gate is not None else \
+            self.gate.references + [candidate.sessions[-1].train_voltage_v]
+        self.gate.reset()
+        return self._event(t, f"adapted in {seconds:.1f} s; estimates use the new weights from here on")
+
+    # The loop -----------------------------------------------------------------------------
+    def run(self) -> dict:
+        """Read the stream until ``config.seconds`` (or Ctrl-C); return a summary."""
+        from .clock import BoardClock
+
+        clock = BoardClock()
+        cfg = self.config
+        cam_frames: deque = deque(maxlen=4)     # (t, angle) of the newest camera frames with both markers
+        last_cam_t = None
+        camera_done = self.camera is None
+        host_start = None
+        t = 0.0
+        last_print = time.monotonic()
+        printed_samples, printed_time = 0, time.monotonic()
+        ended = "stream ended"
+        with self.out.open("w") as fh:
+            fh.write(",".join(COLUMNS) + "\n")
+            try:
+                while cfg.seconds is None or t < cfg.seconds:
+                    frames = self.reader.read_available()
+                    for f in frames:
+                        if not clock.started:
+                            host_start = time.monotonic()
+                        t = clock.time_s(f, self.reader.stats.rate_hz)
+                        if cfg.seconds is not None and t >= cfg.seconds:
+                            break
+                        event = ""
+                        if f.after_restart:
+                            event = self._event(t, "the board restarted (the rig was restarted?)")
+                            event = self._start_collecting(t, "restart") or event
+                        # Camera frames up to this sample, for its label.
+                        while not camera_done and (last_cam_t is None or last_cam_t < t):
+                            item = self.camera.read()
+                            if item is None:
+                                camera_done = True
+                                break
+                            tc, image = item
+                            if self.camera.live:
+                                tc -= host_start
+                            last_cam_t = tc
+                            obs = self.tracker.update(image)
+                            if not np.isnan(obs.angle_deg):
+                                cam_frames.append((tc, obs.angle_deg))
+                        angle_cam = self._camera_angle(cam_frames, t)
+                        volts = (f.a0 - cfg.zero_counts) * self._lsb
+                        start = time.perf_counter()
+                        angle = self.estimator.step(volts)
+                        self.step_seconds += time.perf_counter() - start
+                        self.samples += 1
+                        distance = self.gate.update(volts)
+                        if distance is not None and self.gate.alarm and self.gate.above == self.gate.patience:
+                            event = self._event(t, f"drift alarm: the signal is {distance:.4f} V from anything "
+                                                   f"the model learnt (threshold {self.gate.threshold_v:.4f} V)")
+                            event = self._start_collecting(t, "drift") or event
+                        if self._collect is not None and not np.isnan(angle_cam):
+                            self._collect.append((volts, angle_cam))
+                            if len(self._collect) >= self._session_samples():
+                                v, a = np.array(self._collect).T
+                                self._collect = None
+                                self._adapt_in_background(t, v, a)
+                        event = self._swap_if_ready(t) or event
+                        fh.write(f"{t:.6f},{volts:.6f},{f.a1 * self._lsb / cfg.pressure_v_per_bar:.5f},"
+                                 f"{angle:.4f},{angle_cam:.4f},"
+                                 f"{'' if distance is None else f'{distance:.6f}'},{event}\n")
+                    fh.flush()
+                    now = time.monotonic()
+                    if self.progress and now - last_print > cfg.progress_every_s:
+                        rate = (self.samples - printed_samples) / (now - printed_time)
+                        printed_samples, printed_time, last_print = self.samples, now, now
+                        khz = self.samples / self.step_seconds / 1e3 if self.step_seconds else float("nan")
+                        print(f"\r{t:7.1f} s  angle {angle:6.1f} deg  stream {rate:5.1f} samples/s  "
+                              f"inference {khz:6.1f} kHz  gate {self.gate.above}/{self.gate.patience}",
+                              end="", file=sys.stderr, flush=True)
+                    if cfg.seconds is not None and t >= cfg.seconds:
+                        break
+                ended = "duration reached" if cfg.seconds is not None and t >= cfg.seconds else ended
+            except KeyboardInterrupt:
+                ended = "interrupted"
+                raise
+            finally:
+                if self.progress:
+                    print(f"\n{self.samples} samples in {self.out} ({ended})", file=sys.stderr, flush=True)
+                self.summary = {"samples": self.samples, "seconds": t, "ended": ended, "events": self.events,
+                                "restarts": len(clock.restarts), "dropped_samples": self.reader.stats.dropped_samples,
+                                "inference_khz": self.samples / self.step_seconds / 1e3 if self.step_seconds else None}
+        if self._thread is not None:
+            self._thread.join()
+            self._swap_if_ready(t)
+        return self.summary
+
+    def _camera_angle(self, frames, t) -> float:
+        """The camera's angle at ``t``, interpolated between the frames around it (NaN if none close)."""
+        before = [(tc, a) for tc, a in frames if tc <= t]
+        after = [(tc, a) for tc, a in frames if tc >= t]
+        if not before or not after:
+            return float("nan")
+        (t0, a0), (t1, a1) = before[-1], after[0]
+        if t1 - t0 > self.config.max_interp_gap_s:
+            return float("nan")
+        return a0 if t1 == t0 else a0 + (a1 - a0) * (t - t0) / (t1 - t0)
+
+
+def inference_benchmark(net, samples: int = 20000, seed: int = 0) -> dict:
+    """Per-sample latency of :class:`StreamingEstimator` on this core (one thread): mean, p99, rate."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        voltage = np.random.default_rng(seed).normal(0.0, 0.1, samples)
+        est = StreamingEstimator(net)
+        for v in voltage[:200]:  # warm-up
+            est.step(v)
+        times = np.empty(samples)
+        for i, v in enumerate(voltage):
+            start = time.perf_counter()
+            est.step(v)
+            times[i] = time.perf_counter() - start
+    finally:
+        torch.set_num_threads(threads)
+    return {"samples": samples, "mean_us": round(float(times.mean() * 1e6), 2),
+            "p99_us": round(float(np.quantile(times, 0.99) * 1e6), 2),
+            "rate_khz": round(float(1e-3 / times.mean()), 1)}

@@ -1,0 +1,114 @@
+"""Live use: per-sample estimates on the stream equal the offline prediction; gate, restarts, adaptation."""
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from driftlib.camera import MarkerTracker
+from driftlib.emulator import serve_recording
+from driftlib.live import LiveConfig, LiveSession, StreamGate, StreamingEstimator
+from driftlib.saved_model import fit_model, load_model
+from driftlib.serial_reader import SerialConfig, SerialReader
+from driftlib.strategies import TrainingConfig
+from driftlib.study import load_study
+from tests.conftest import ROOT
+
+SMOKE = TrainingConfig().smoke()
+
+
+@pytest.fixture(scope="module")
+def model_dir(small_study, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("model") / "cl"
+    fit_model(load_study(small_study), "cl", SMOKE, seed=0).save(folder)
+    return folder
+
+
+def test_step_by_step_equals_the_offline_prediction(small_study, model_dir):
+    model = load_model(model_dir)
+    voltage = load_study(small_study).test["1"].voltage_v.to_numpy()
+    est = StreamingEstimator(model.net)
+    stream = np.array([est.step(v) for v in voltage])
+    offline = model.predict(voltage)
+    scale = np.abs(offline).max()
+    assert np.max(np.abs(stream - offline)) <= 1e-5 * scale + 1e-4
+
+
+def _live(model, recording, tmp_path, restarts_at=(), camera=False, seconds=None, speed=40, **kwargs):
+    with serve_recording(recording, 30.0, speed, restarts_at) as rig:
+        reader = SerialReader(SerialConfig(url=rig.port))
+        reader.open()
+        try:
+            session = LiveSession(model, reader, tmp_path / "live.csv", LiveConfig(seconds=seconds, **kwargs),
+                                  camera=rig.camera if camera else None,
+                                  tracker=MarkerTracker() if camera else None, progress=False)
+            summary = session.run()
+        finally:
+            reader.close()
+    return session, summary, pd.read_csv(tmp_path / "live.csv", keep_default_na=False, na_values=["nan"])
+
+
+def test_live_estimates_match_the_offline_prediction_of_the_same_recording(small_study, model_dir, tmp_path):
+    model = load_model(model_dir)
+    recording = load_study(small_study).test["2"]
+    session, summary, out = _live(model, recording, tmp_path, seconds=len(recording) / 30.0 - 0.5)
+    assert summary["ended"] == "duration reached" and summary["dropped_samples"] == 0
+    assert len(out) == summary["samples"] >= len(recording) - 16
+    offline = model.predict(out.voltage_v.to_numpy())  # the stream as received, one sequence
+    np.testing.assert_allclose(out.angle_deg_estimate, offline, atol=1e-3 + 1e-5 * np.abs(offline).max())
+    # The voltage the board sent is the recording's, to one ADC count.
+    assert np.max(np.abs(out.voltage_v - recording.voltage_v.to_numpy()[: len(out)])) <= 3.3 / 4096
+
+
+def test_a_restart_is_reported_and_the_model_adapts_without_stopping_the_stream(small_study, model_dir, tmp_path):
+    model = load_model(model_dir)
+    study = load_study(small_study)
+    first, second = study.test[study.tasks()[0]], study.train[study.tasks()[1]]
+    recording = pd.concat([first, second], ignore_index=True)
+    recording["time_s"] = np.arange(len(recording)) / 30.0
+    session, summary, out = _live(model, recording, tmp_path, restarts_at=[len(first)], camera=True,
+                                  seconds=len(recording) / 30.0 - 0.5)
+    assert summary["restarts"] == 1 and summary["ended"] == "duration reached"
+    events = " | ".join(e for _, e in summary["events"])
+    assert "the board restarted" in events and "adapting cl" in events
+    assert "adapted in" in events or "found the new session known" in events
+    assert len(out) == summary["samples"]  # one row per sample, the adaptation did not stop the stream
+    assert np.isfinite(out.angle_deg_camera.iloc[len(first):]).mean() > 0.9
+
+
+def test_stream_gate_stays_quiet_on_learnt_signals_and_alarms_on_a_moved_one(small_study):
+    study = load_study(small_study)
+    sessions = [study.train[e].voltage_v.to_numpy() for e in study.tasks()]
+    gate = StreamGate([s[:200] for s in sessions])
+    gate.threshold_v = gate.calibrate(sessions)
+    for signal in sessions:
+        gate.reset()
+        for v in signal:
+            gate.update(v)
+            assert not gate.alarm
+    gate.reset()
+    alarms = []
+    for v in sessions[0] + 0.3:  # the follower's offset moved by 0.3 V
+        gate.update(v)
+        alarms.append(gate.alarm)
+    assert any(alarms) and alarms.index(True) <= 200 + 3 * 30
+
+
+def test_live_command_runs_emulated_and_prints_its_rate(model_dir, tmp_path):
+    out = tmp_path / "live.csv"
+    result = subprocess.run([sys.executable, "-m", "driftlib", "live", "--model", str(model_dir), "--emulate",
+                             "--seconds", "6", "--speed", "20", "--out", str(out)], cwd=ROOT,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "kHz per sample" in result.stdout and "1 board restart(s)" in result.stdout
+    assert len(pd.read_csv(out)) > 150
+    again = subprocess.run([sys.executable, "-m", "driftlib", "live", "--model", str(model_dir), "--emulate",
+                            "--seconds", "2", "--out", str(out)], cwd=ROOT, capture_output=True, text=True)
+    assert again.returncode == 1 and "already exists" in again.stderr and "Traceback" not in again.stderr
+    bench = subprocess.run([sys.executable, "-m", "driftlib", "live", "--model", str(model_dir), "--benchmark",
+                            "--samples", "2000"], cwd=ROOT, capture_output=True, text=True)
+    assert bench.returncode == 0 and "kHz" in bench.stdout
+    for args, words in ((["--model", str(tmp_path)], "no model.json"), (["--model", str(model_dir)], "--port URL or --emulate")):
+        bad = subprocess.run([sys.executable, "-m", "driftlib", "live", *args], cwd=ROOT, capture_output=True, text=True)
+        assert bad.returncode in (1, 2) and words in bad.stderr and bad.stderr.count("\n") == 1

@@ -24,8 +24,11 @@ Compensation for Soft Sensorized Finger Using Continual Learning"
 - :mod:`driftlib.comparison` - every method on several studies, one table
 - :mod:`driftlib.bench` - the speed benchmark
 - :mod:`driftlib.frame`, :mod:`driftlib.serial_reader` - the board's frames and their reader
+- :mod:`driftlib.clock` - the recording clock across micros() wraps and board restarts
 - :mod:`driftlib.camera` - the marker tracker; :mod:`driftlib.recorder` - the synchronised recorder
 - :mod:`driftlib.emulator` - the board and camera, emulated from the twin
+- :mod:`driftlib.saved_model` - a trained model on disk (``fit``), checked when loaded
+- :mod:`driftlib.live` - per-sample estimates and the drift gate on the board's stream (``live``)
 - :mod:`driftlib.reproduce` - runs the numbered notebooks headless
 """
 __version__ = "0.1.0"

@@ -198,7 +198,7 @@ def _fit(args) -> int:
 
 
 def _live(args) -> int:
-    from .live import LiveConfig, LiveSession, inference_benchmark
+    from .live import LiveConfig, inference_benchmark
     from .saved_model import load_model
 
     model = load_model(args.model, input_channels=1)
@@ -210,8 +210,8 @@ def _live(args) -> int:
     if (args.port is None) == (not args.emulate):
         print("live: give --port URL or --emulate (one of them)", file=sys.stderr)
         return 2
-    from .camera import MarkerTracker, VideoSource
-    from .serial_reader import SerialConfig, SerialReader
+    from .camera import VideoSource
+    from .live import run_live
 
     rig = None
     if args.emulate:
@@ -221,28 +221,21 @@ def _live(args) -> int:
         rig = emulated_rig(args.seconds, model.sample_rate_hz, args.seed, args.speed,
                            restart_at_s=restart if restart > 0 else None)
         print(f"emulated board on {rig.port} (twin seed {args.seed}, restarted at {restart:g} s)", file=sys.stderr)
-    port = rig.port if rig else args.port
     camera = None
-    if args.camera == "emulated":
-        if rig is None:
-            print("live: --camera emulated needs --emulate", file=sys.stderr)
-            return 2
-        camera = rig.camera
-    elif args.camera is not None:
-        camera = VideoSource(int(args.camera) if args.camera.isdigit() else args.camera)
-    reader = SerialReader(SerialConfig(url=port, baudrate=args.baud))
     try:
-        session = LiveSession(model, reader, args.out, LiveConfig(seconds=args.seconds), camera=camera,
-                              tracker=MarkerTracker() if camera is not None else None, overwrite=args.overwrite)
-        reader.open()
-        if rig is None:
-            reader.write(b"R%d\n" % int(round(model.sample_rate_hz)))
-        summary = session.run()
+        if args.camera == "emulated":
+            if rig is None:
+                print("live: --camera emulated needs --emulate", file=sys.stderr)
+                return 2
+            camera = rig.camera
+        elif args.camera is not None:
+            camera = VideoSource(int(args.camera) if args.camera.isdigit() else args.camera)
+        summary, _ = run_live(model, rig.port if rig else args.port, args.out, LiveConfig(seconds=args.seconds),
+                              camera=camera, baud=args.baud, set_rate=rig is None, overwrite=args.overwrite)
     except KeyboardInterrupt:
         print(f"live: interrupted; the stream and the estimates so far are in {args.out}", file=sys.stderr)
         return 130
     finally:
-        reader.close()
         if camera is not None:
             camera.close()
         if rig is not None:

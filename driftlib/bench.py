@@ -6,7 +6,9 @@ the paper's method (850 epochs, averaged over every task the gate lets
 through in one trial), and the full grid (every method, ``trials`` trials,
 ``workers`` processes) - the work of the whole reproduction's benchmark
 notebook. ``--compare-plain`` also times one adaptive task with the plain
-PyTorch loop, the reference the fast engine must equal.
+PyTorch loop, the reference the fast engine must equal. It also times live
+inference: one sample at a time with the LSTM's state carried on, as
+``python -m driftlib live`` runs it (``live_inference_khz``).
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ from pathlib import Path
 
 from .benchmark import GridConfig, configure_torch, run_grid
 from .hysteresis import ensure_base
+from .live import inference_benchmark
 from .strategies import Task, TrainingConfig, TrialSeeds, run_method, train_base
 from .study import load_study
 
@@ -40,6 +43,9 @@ def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
     base = train_base(tasks[0], config, TrialSeeds(seed, 0).torch("base"))
     out = {"base_training_s": round(time.perf_counter() - start, 2)}
     _say(f"base training: {out['base_training_s']} s")
+    live = inference_benchmark(base)  # per-sample, state carried on: what `live` does per frame
+    out["live_inference_khz"], out["live_inference_p99_us"] = live["rate_khz"], live["p99_us"]
+    _say(f"live inference: {live['rate_khz']} kHz per sample (p99 {live['p99_us']} us)")
     cl = run_method("cl", tasks, config, seed, base=base, progress=_say)
     adapted = [sec for (t, trained, _), sec in zip(cl.gate, cl.train_seconds[1:]) if trained]
     out["adaptive_task_s"] = round(sum(adapted) / len(adapted), 2) if adapted else None

@@ -139,8 +139,13 @@ def _rows(method, trial, res, tasks, random_rmse):
 
 
 def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, seed: int,
-              progress=print) -> dict:
-    """One trial of every method (names or objects); the shared models are trained once."""
+              progress=print, models_dir=None, study_meta=None) -> dict:
+    """One trial of every method (names or objects); the shared models are trained once.
+
+    With ``models_dir`` (and the study's ``study_meta``) each method's final
+    model is saved to ``models_dir/<method>`` (:mod:`driftlib.saved_model`),
+    for the methods that end with one network.
+    """
     configure_torch()
     seeds = TrialSeeds(seed, trial)
     out = {"results": [], "predictions": [], "losses": [], "gate": [], "timings": []}
@@ -151,6 +156,10 @@ def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, se
         m = get_method(method) if isinstance(method, str) else method
         res = m.run(tasks, config, shared, lambda message: progress(f"trial {trial}: {message}"))
         method = m.name
+        if models_dir is not None and res.final is not None:
+            from .saved_model import from_result
+
+            from_result(res, tasks, config, study_meta).save(Path(models_dir) / method, overwrite=True)
         out["results"] += _rows(method, trial, res, tasks, random_rmse)
         out["losses"] += [(method, trial, *row) for row in res.losses]
         out["gate"] += [(method, trial, t, trained, min(d) if d else np.nan)
@@ -163,26 +172,33 @@ def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, se
     return out
 
 
-def _run_trial_star(args):
+def _run_trial_star(job: dict):
     import sys
 
     # Progress goes to stderr, so that stdout stays for results (bench --json).
-    return run_trial(*args, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    return run_trial(**job, progress=lambda m: print(m, file=sys.stderr, flush=True))
 
 
-def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=print) -> GridResult:
+def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=print, models_dir=None,
+             study_meta=None) -> GridResult:
     """Every method, ``grid.trials`` times, over ``tasks``; trials in parallel processes.
 
     The method objects themselves go to the worker processes, so a method
     registered in the calling process (a notebook, a test) runs there too.
+    With ``models_dir`` and ``study_meta`` the final models of trial 0 are
+    saved there, one folder per method (see :func:`run_trial`).
     """
+    if models_dir is not None and study_meta is None:
+        raise ValueError("saving the models (models_dir) needs the study's metadata (study_meta)")
     methods = tuple(get_method(m) for m in grid.methods)
-    jobs = [(tasks, methods, grid.training, trial, grid.seed) for trial in range(grid.trials)]
+    jobs = [{"tasks": tasks, "methods": methods, "config": grid.training, "trial": trial, "seed": grid.seed,
+             "models_dir": models_dir if trial == 0 else None, "study_meta": study_meta}
+            for trial in range(grid.trials)]
     if grid.workers > 1 and grid.trials > 1:
         with ProcessPoolExecutor(max_workers=min(grid.workers, grid.trials)) as pool:
             parts = list(pool.map(_run_trial_star, jobs))
     else:
-        parts = [run_trial(*job, progress=progress) for job in jobs]
+        parts = [run_trial(**job, progress=progress) for job in jobs]
     cols = {"results": ["method", "trial", "task", "metric", "value"],
             "losses": ["method", "trial", "task", "phase", "epoch", "loss"],
             "gate": ["method", "trial", "task", "trained", "min_distance_v"],

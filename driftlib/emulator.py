@@ -42,7 +42,8 @@ import pandas as pd
 from .frame import ADC_BITS, ADC_REFERENCE_V, encode_banner, encode_frame
 from .geometry import marker_positions_px
 
-__all__ = ["EmulatedDue", "EmulatedCamera", "EmulatedRig", "emulated_rig", "emulated_recording", "serve_recording",
+__all__ = ["EmulatedDue", "EmulatedCamera", "EmulatedRig", "emulated_rig", "emulated_recording", "join_recordings",
+           "serve_recording",
            "draw_finger", "render_video", "PRESSURE_V_PER_BAR"]
 
 FIRMWARE_VERSION = "2.0.0-emulated"
@@ -212,6 +213,19 @@ def emulated_rig(seconds: float, rate_hz: float = 30.0, seed: int = 0, speed: fl
     """
     recording, cut = emulated_recording(seconds, rate_hz, seed, restart_at_s)
     return serve_recording(recording, rate_hz, speed, () if cut is None else (cut,), occlude_frames)
+
+
+def join_recordings(recordings, rate_hz: float = 30.0):
+    """Several sessions' recordings played one after the other, the rig restarted between them.
+
+    Returns ``(recording, restarts_at)``: the recordings end to end on one
+    clock at ``rate_hz``, and the sample index where each later one starts
+    (where :func:`serve_recording` reboots the emulated board).
+    """
+    recordings = list(recordings)
+    joined = pd.concat(recordings, ignore_index=True)
+    joined["time_s"] = np.arange(len(joined)) / rate_hz
+    return joined, list(np.cumsum([len(r) for r in recordings[:-1]]).astype(int))
 
 
 def serve_recording(recording: pd.DataFrame, rate_hz: float = 30.0, speed: float = 1.0, restarts_at=(),

@@ -48,8 +48,10 @@ from pathlib import Path
 import numpy as np
 
 from .gate import signal_distance
+from .stopping import StopOnInterrupt
 
-__all__ = ["StreamingEstimator", "StreamGate", "LiveConfig", "LiveSession", "inference_benchmark"]
+__all__ = ["StreamingEstimator", "StreamGate", "LiveConfig", "LiveSession", "run_live", "session_report",
+           "inference_benchmark"]
 
 
 def _sigmoid(x):
@@ -201,10 +203,9 @@ class LiveSession:
         self.model, self.reader, self.config = model, reader, config
         self.camera, self.tracker, self.progress = camera, tracker, progress
         self.estimator = StreamingEstimator(model.net)
-        references = model.gate.buffered if model.gate is not None and model.gate.buffered else \
-            [s.train_voltage_v for s in model.sessions[:1]]
-        self.gate = StreamGate(references, config.gate_window_samples, config.gate_check_every_samples)
-        self.gate.threshold_v = self.gate.calibrate([s.train_voltage_v for s in model.sessions] or references)
+        self.gate = StreamGate(model.known_signals(), config.gate_window_samples, config.gate_check_every_samples,
+                               threshold_v=0.0)
+        self._calibrate_gate()
         self._lsb = ADC_REFERENCE_V / 2 ** ADC_BITS
         self.events: list[tuple[float, str]] = []
         self.samples = 0
@@ -213,6 +214,13 @@ class LiveSession:
         self._thread: threading.Thread | None = None
         self._adapted = None                     # a model adapted in the background, to swap in
         self._lock = threading.Lock()
+
+    def _calibrate_gate(self):
+        """References: what the model knows; threshold: from every window of its learnt sessions."""
+        self.gate.references = [np.asarray(r, float) for r in self.model.known_signals()]
+        learnt = [s.train_voltage_v for s, ok in zip(self.model.sessions, self.model.learnt) if ok]
+        self.gate.threshold_v = self.gate.calibrate(learnt or self.gate.references)
+        self.gate.reset()
 
     # Events -------------------------------------------------------------------------------
     def _event(self, t: float, text: str) -> str:
@@ -255,9 +263,7 @@ class LiveSession:
             return self._event(t, f"the model's gate found the new session known; kept the model ({seconds:.1f} s)")
         self.model = candidate
         self.estimator.load(candidate.net)
-        self.gate.references = list(candidate.gate.buffered) if candidate.gate is not None else \
-            self.gate.references + [candidate.sessions[-1].train_voltage_v]
-        self.gate.reset()
+        self._calibrate_gate()
         return self._event(t, f"adapted in {seconds:.1f} s; estimates use the new weights from here on")
 
     # The loop -----------------------------------------------------------------------------
@@ -275,10 +281,10 @@ class LiveSession:
         last_print = time.monotonic()
         printed_samples, printed_time = 0, time.monotonic()
         ended = "stream ended"
-        with self.out.open("w") as fh:
+        with self.out.open("w") as fh, StopOnInterrupt() as stop:
             fh.write(",".join(COLUMNS) + "\n")
             try:
-                while cfg.seconds is None or t < cfg.seconds:
+                while (cfg.seconds is None or t < cfg.seconds) and not stop.requested:
                     frames = self.reader.read_available()
                     for f in frames:
                         if not clock.started:
@@ -335,7 +341,8 @@ class LiveSession:
                               end="", file=sys.stderr, flush=True)
                     if cfg.seconds is not None and t >= cfg.seconds:
                         break
-                ended = "duration reached" if cfg.seconds is not None and t >= cfg.seconds else ended
+                ended = "duration reached" if cfg.seconds is not None and t >= cfg.seconds else \
+                    "interrupted" if stop.requested else ended
             except KeyboardInterrupt:
                 ended = "interrupted"
                 raise
@@ -348,6 +355,7 @@ class LiveSession:
         if self._thread is not None:
             self._thread.join()
             self._swap_if_ready(t)
+        stop.raise_if_requested()  # Ctrl-C: every row is written; now let the caller know
         return self.summary
 
     def _camera_angle(self, frames, t) -> float:
@@ -360,6 +368,65 @@ class LiveSession:
         if t1 - t0 > self.config.max_interp_gap_s:
             return float("nan")
         return a0 if t1 == t0 else a0 + (a1 - a0) * (t - t0) / (t1 - t0)
+
+
+def run_live(model, port: str, out: str | Path, config: LiveConfig = LiveConfig(), camera=None,
+             baud: int = 250000, set_rate: bool = False, progress=True, overwrite: bool = False):
+    """Open ``port``, run a :class:`LiveSession` with ``model``, close; return ``(summary, the output table)``.
+
+    ``camera``: anything with the :class:`driftlib.camera.VideoSource`
+    interface (a marker tracker is made for it), or None. With ``set_rate``
+    the board is asked for the model's sample rate first.
+    """
+    import pandas as pd
+
+    from .camera import MarkerTracker
+    from .serial_reader import SerialConfig, SerialReader
+
+    reader = SerialReader(SerialConfig(url=port, baudrate=baud))
+    session = LiveSession(model, reader, out, config, camera=camera,
+                          tracker=MarkerTracker() if camera is not None else None, progress=progress,
+                          overwrite=overwrite)
+    reader.open()
+    try:
+        if set_rate:
+            reader.write(b"R%d\n" % int(round(model.sample_rate_hz)))
+        summary = session.run()
+    finally:
+        reader.close()
+    summary["threshold_v"] = session.gate.threshold_v
+    table = pd.read_csv(out, dtype={"event": str})
+    table["event"] = table["event"].fillna("")
+    return summary, table
+
+
+def session_report(model, stream, truth_deg, restarts_at=(), names=None):
+    """Per segment of a live session (between board restarts): samples, RMSE against the truth, alarms.
+
+    ``stream`` is the table :func:`run_live` returns, ``truth_deg`` the true
+    angle per sample (the emulated rig's), ``restarts_at`` the sample index of
+    each restart. ``max_offline_gap_deg`` is the largest difference between
+    the live estimate and :meth:`~driftlib.saved_model.SavedModel.predict`
+    on the same voltages: live inference equals the offline prediction.
+    """
+    import pandas as pd
+
+    from .strategies import rmse_deg
+
+    n = len(stream)
+    offline = model.predict(stream["voltage_v"].to_numpy())
+    estimate = stream["angle_deg_estimate"].to_numpy()
+    truth = np.asarray(truth_deg, float)[:n]
+    edges = [0] + [int(i) for i in restarts_at if i < n] + [n]
+    events = stream["event"].fillna("").astype(str)
+    rows = []
+    for k, (a, b) in enumerate(zip(edges, edges[1:])):
+        rows.append({"segment": names[k] if names else k, "samples": b - a,
+                     "rmse_deg": rmse_deg(estimate[a:b], truth[a:b]),
+                     "drift_alarms": int(events.iloc[a:b].str.contains("drift alarm").sum()),
+                     "board_restarts": int(events.iloc[a:b].str.contains("restarted").sum()),
+                     "max_offline_gap_deg": float(np.max(np.abs(estimate[a:b] - offline[a:b])))})
+    return pd.DataFrame(rows)
 
 
 def inference_benchmark(net, samples: int = 20000, seed: int = 0) -> dict:

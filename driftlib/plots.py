@@ -11,7 +11,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import pandas as pd
 
-__all__ = ["save", "plot_voltage", "plot_signal_distribution", "plot_loop_areas", "plot_loops"]
+__all__ = ["save", "plot_voltage", "plot_signal_distribution", "plot_loop_areas", "plot_loops", "plot_live_session"]
 
 
 def save(fig, path: str | Path | None):
@@ -73,4 +73,36 @@ def plot_loops(recordings: dict[str, pd.DataFrame], path=None, ncols: int = 5):
     for ax in axes[-1, :]:
         ax.set_xlabel("sensor voltage (V)")
     fig.tight_layout()
+    return save(fig, path)
+
+
+def plot_live_session(stream: pd.DataFrame, truth_deg=None, threshold_v: float | None = None, path=None):
+    """A live session (the output of :func:`driftlib.live.run_live`): estimate, truth, gate, events.
+
+    Top: the estimated angle beside ``truth_deg`` (the emulated rig's true
+    angle, or the camera's) and beside the camera column when there is one.
+    Bottom: the gate's distance against its threshold. Events (board
+    restarts, drift alarms, adaptations) are vertical lines on both.
+    """
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True, height_ratios=[2, 1])
+    t = stream["time_s"].to_numpy()
+    if truth_deg is not None:
+        top.plot(t, truth_deg[: len(t)], color="black", lw=1.0, label="true angle")
+    if stream["angle_deg_camera"].notna().any():
+        top.plot(t, stream["angle_deg_camera"], color="tab:gray", lw=0.8, ls=":", label="camera")
+    top.plot(t, stream["angle_deg_estimate"], color="tab:blue", lw=1.0, label="estimate (no camera)")
+    top.set(ylabel="tip angle (deg)")
+    gate = stream.dropna(subset=["gate_distance_v"])
+    bottom.plot(gate["time_s"], gate["gate_distance_v"], color="tab:purple", lw=1.0, label="gate distance")
+    if threshold_v is not None:
+        bottom.axhline(threshold_v, color="tab:red", ls="--", lw=1.0, label="threshold")
+    bottom.set(xlabel="time (s)", ylabel="distance to the\nlearnt signals (V)")
+    events = stream[stream["event"].fillna("").astype(str) != ""]
+    for ax in (top, bottom):
+        for _, row in events.iterrows():
+            ax.axvline(row["time_s"], color="tab:orange", lw=1.0, alpha=0.8)
+        ax.legend(fontsize=7, loc="upper right")
+    for _, row in events.iterrows():
+        top.annotate(str(row["event"])[:40], (row["time_s"], top.get_ylim()[1]), fontsize=7, rotation=90,
+                     va="top", ha="right", color="tab:orange")
     return save(fig, path)

@@ -41,6 +41,7 @@ import numpy as np
 
 from .clock import BoardClock
 from .frame import ADC_BITS, ADC_REFERENCE_V, counts_to_volts
+from .stopping import StopOnInterrupt
 from .study import format_row
 
 __all__ = ["RecorderConfig", "RecordingSummary", "RecordingExists", "check_output", "record", "record_session"]
@@ -186,74 +187,77 @@ def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = Re
                     gap_start = t if gap_start is None else gap_start
                     gap_samples += 1
 
-        try:
-            while latest_sensor_t < config.seconds:
-                frames = reader.read_available()
-                for f in frames:
-                    if not clock.started:
-                        host_start = time.monotonic()
-                    t = clock.time_s(f, reader.stats.rate_hz)
-                    if f.after_restart:
-                        last_seq, first_seq = reader.stats.restart_seqs[-1]
-                        summary.restarts.append([t, last_seq, first_seq])
-                    if t <= latest_sensor_t or t >= config.seconds:
-                        latest_sensor_t = max(latest_sensor_t, t)
-                        continue
-                    latest_sensor_t = t
-                    pending.append((t, float(counts_to_volts(f.a0, config.zero_counts)),
-                                    f.a1 * lsb / config.pressure_v_per_bar))
-                # Read camera frames up to the newest sensor sample (plus one frame).
-                while not camera_done and clock.started and (
-                        last_cam_t is None or last_cam_t <= latest_sensor_t):
-                    item = camera.read()
-                    if item is None:
-                        camera_done = True
+        with StopOnInterrupt() as stop:
+            try:
+                while latest_sensor_t < config.seconds and not stop.requested:
+                    frames = reader.read_available()
+                    for f in frames:
+                        if not clock.started:
+                            host_start = time.monotonic()
+                        t = clock.time_s(f, reader.stats.rate_hz)
+                        if f.after_restart:
+                            last_seq, first_seq = reader.stats.restart_seqs[-1]
+                            summary.restarts.append([t, last_seq, first_seq])
+                        if t <= latest_sensor_t or t >= config.seconds:
+                            latest_sensor_t = max(latest_sensor_t, t)
+                            continue
+                        latest_sensor_t = t
+                        pending.append((t, float(counts_to_volts(f.a0, config.zero_counts)),
+                                        f.a1 * lsb / config.pressure_v_per_bar))
+                    # Read camera frames up to the newest sensor sample (plus one frame).
+                    while not camera_done and clock.started and (
+                            last_cam_t is None or last_cam_t <= latest_sensor_t):
+                        item = camera.read()
+                        if item is None:
+                            camera_done = True
+                            break
+                        tc, frame = item
+                        if camera.live:
+                            tc -= host_start  # monotonic time of the frame -> recording clock
+                        obs = tracker.update(frame)
+                        summary.camera_frames += 1
+                        summary.camera_frames_missing_marker += int(obs.missing)
+                        last_cam_t, last_cam_angle = tc, obs.angle_deg
+                        if not np.isnan(obs.angle_deg):
+                            valid_t.append(tc)
+                            valid_a.append(obs.angle_deg)
+                    resolve()
+                    if time.monotonic() - last_print > config.progress_every_s:
+                        last_print = time.monotonic()
+                        update_summary()
+                        _write_sidecar(sidecar, summary)
+                        if progress:
+                            v_now = pending[-1][1] if pending else (prev[1] if prev else float("nan"))
+                            print(f"\r{max(latest_sensor_t, 0):6.1f}/{config.seconds:.0f} s  samples "
+                                  f"{summary.samples_written}  dropped {reader.stats.dropped_samples}  "
+                                  f"restarts {reader.stats.restarts}  V {v_now:+.4f}  "
+                                  f"angle {last_cam_angle:6.1f} deg", end="", file=sys.stderr, flush=True)
+                    if not frames and camera_done and latest_sensor_t < 0:
                         break
-                    tc, frame = item
-                    if camera.live:
-                        tc -= host_start  # monotonic time of the frame -> recording clock
-                    obs = tracker.update(frame)
-                    summary.camera_frames += 1
-                    summary.camera_frames_missing_marker += int(obs.missing)
-                    last_cam_t, last_cam_angle = tc, obs.angle_deg
-                    if not np.isnan(obs.angle_deg):
-                        valid_t.append(tc)
-                        valid_a.append(obs.angle_deg)
-                resolve()
-                if time.monotonic() - last_print > config.progress_every_s:
-                    last_print = time.monotonic()
-                    update_summary()
-                    _write_sidecar(sidecar, summary)
+                summary.ended = "duration reached" if latest_sensor_t >= config.seconds else \
+                    "interrupted" if stop.requested else "stream ended"
+            except KeyboardInterrupt:
+                summary.ended = "interrupted"
+                raise
+            except Exception as err:
+                summary.ended = f"{type(err).__name__}: {err}"
+                raise
+            finally:
+                resolve(final=True)
+                if gap_start is not None:
+                    summary.angle_gaps.append([gap_start, None, gap_samples])
+                update_summary()
+                summary.completed = summary.ended == "duration reached"
+                _write_sidecar(sidecar, summary)
+                fh.close()
+                if summary.samples_written == 0 and not summary.completed:
+                    out.unlink()  # nothing was recorded: leave no empty file to refuse the next try
+                    sidecar.unlink()
                     if progress:
-                        v_now = pending[-1][1] if pending else (prev[1] if prev else float("nan"))
-                        print(f"\r{max(latest_sensor_t, 0):6.1f}/{config.seconds:.0f} s  samples "
-                              f"{summary.samples_written}  dropped {reader.stats.dropped_samples}  "
-                              f"restarts {reader.stats.restarts}  V {v_now:+.4f}  "
-                              f"angle {last_cam_angle:6.1f} deg", end="", file=sys.stderr, flush=True)
-                if not frames and camera_done and latest_sensor_t < 0:
-                    break
-            summary.ended = "duration reached" if latest_sensor_t >= config.seconds else "stream ended"
-        except KeyboardInterrupt:
-            summary.ended = "interrupted"
-            raise
-        except Exception as err:
-            summary.ended = f"{type(err).__name__}: {err}"
-            raise
-        finally:
-            resolve(final=True)
-            if gap_start is not None:
-                summary.angle_gaps.append([gap_start, None, gap_samples])
-            update_summary()
-            summary.completed = summary.ended == "duration reached"
-            _write_sidecar(sidecar, summary)
-            fh.close()
-            if summary.samples_written == 0 and not summary.completed:
-                out.unlink()  # nothing was recorded: leave no empty file to refuse the next try
-                sidecar.unlink()
-                if progress:
-                    print(file=sys.stderr)  # end the progress line
-            elif progress:
-                print(f"\nwrote {summary.samples_written} samples to {out} ({summary.ended})", file=sys.stderr)
+                        print(file=sys.stderr)  # end the progress line
+                elif progress:
+                    print(f"\nwrote {summary.samples_written} samples to {out} ({summary.ended})", file=sys.stderr)
+    stop.raise_if_requested()  # Ctrl-C: everything is written; now let the caller know
     return summary
 
 

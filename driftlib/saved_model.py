@@ -74,6 +74,7 @@ class SavedModel:
     units: dict
     sample_rate_hz: float
     sessions: list = field(default_factory=list)
+    learnt: list = field(default_factory=list)   # per session: did the method train on its labels?
     state: dict = field(default_factory=dict)
     buffer: ReplayBuffer | None = None
     gate: WassersteinGate | None = None
@@ -105,7 +106,14 @@ class SavedModel:
         self.sessions.append(new)
         ctx = Context(self.sessions, len(self.sessions) - 1, self.config, [], None, self.buffer, self.state)
         trained, _ = method.learn(self.net, ctx, self.gate)
+        self.learnt.append(trained)
         return trained
+
+    def known_signals(self) -> list:
+        """The signals the model has learnt: the gate's buffer, else the learnt sessions' training voltages."""
+        if self.gate is not None and self.gate.buffered:
+            return list(self.gate.buffered)
+        return [s.train_voltage_v for s, learnt in zip(self.sessions, self.learnt) if learnt]
 
     def save(self, out: str | Path, overwrite: bool = False) -> Path:
         """Write the model folder ``out`` (refused if it exists, unless ``overwrite``)."""
@@ -123,7 +131,7 @@ class SavedModel:
             "format": FORMAT_VERSION, "driftlib": __version__, "method": self.method,
             "input_columns": list(self.input_columns), "units": self.units,
             "sample_rate_hz": self.sample_rate_hz, "training": asdict(self.config), "study": self.study,
-            "sessions": [t.experiment for t in self.sessions],
+            "sessions": [t.experiment for t in self.sessions], "learnt": [bool(x) for x in self.learnt],
             "gate": None if self.gate is None else {"threshold_v": self.gate.threshold,
                                                     "window_samples": self.gate.window},
             "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
@@ -195,7 +203,7 @@ def load_model(path: str | Path, input_channels: int | None = None) -> SavedMode
         gate = WassersteinGate(meta["gate"]["threshold_v"], meta["gate"]["window_samples"])
         gate.buffered = [memory[f"gate_{k}"] for k in range(sum(f.startswith("gate_") for f in memory.files))]
     return SavedModel(net, meta["method"], config, columns, meta["units"], float(meta["sample_rate_hz"]),
-                      sessions, state, buffer, gate, meta.get("study", {}), saved_by)
+                      sessions, list(meta["learnt"]), state, buffer, gate, meta.get("study", {}), saved_by)
 
 
 def from_result(result, tasks: list[Task], config: TrainingConfig, study_meta, study_path=None) -> SavedModel:
@@ -213,7 +221,7 @@ def from_result(result, tasks: list[Task], config: TrainingConfig, study_meta, s
     return SavedModel(copy.deepcopy(final["model"]), result.method, config, list(study_meta.input_columns),
                       units, float(study_meta.sample_rate_hz),
                       [Task(t.experiment, t.train_voltage_v, t.train_angle_deg, empty, empty) for t in tasks],
-                      copy.deepcopy(final["state"]), copy.deepcopy(final["buffer"]), copy.deepcopy(final["gate"]),
+                      [n > 0 for n in result.labelled], copy.deepcopy(final["state"]), copy.deepcopy(final["buffer"]), copy.deepcopy(final["gate"]),
                       study)
 
 

@@ -153,6 +153,28 @@ class Study:
         """Experiment ids in task order (base first)."""
         return self.meta.task_order()
 
+    def without(self, experiments) -> "Study":
+        """The same study without some experiments (e.g. one held out as a session never seen).
+
+        >>> from driftlib.twin import SCENARIOS, simulate_study
+        >>> import tempfile
+        >>> folder = tempfile.mkdtemp()
+        >>> _ = simulate_study(SCENARIOS["small"], seed=7, out=folder)
+        >>> load_study(folder).without(["2"]).meta.experiments
+        ['0', '1']
+        """
+        from dataclasses import replace
+
+        drop = {str(e) for e in experiments}
+        unknown = drop - set(self.meta.experiments)
+        if unknown:
+            raise ValueError(f"no experiments {sorted(unknown)} in this study; it has {self.meta.experiments}")
+        keep = [e for e in self.meta.experiments if e not in drop]
+        if len(keep) < 2:
+            raise ValueError(f"a study needs at least 2 experiments; {keep} would remain")
+        meta = replace(self.meta, experiments=keep, base=self.meta.base if self.meta.base in keep else None)
+        return Study(meta, {e: self.train[e] for e in keep}, {e: self.test[e] for e in keep}, self.path)
+
     def inputs(self, frame: pd.DataFrame) -> np.ndarray:
         """The model's input of a recording: (T,) for one channel, (T, C) for several."""
         cols = list(self.meta.input_columns)

@@ -6,11 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from driftlib.camera import MarkerTracker
-from driftlib.emulator import serve_recording
-from driftlib.live import LiveConfig, LiveSession, StreamGate, StreamingEstimator
+from driftlib.emulator import join_recordings, serve_recording
+from driftlib.live import LiveConfig, StreamGate, StreamingEstimator, run_live
 from driftlib.saved_model import fit_model, load_model
-from driftlib.serial_reader import SerialConfig, SerialReader
 from driftlib.strategies import TrainingConfig
 from driftlib.study import load_study
 from tests.conftest import ROOT
@@ -37,22 +35,14 @@ def test_step_by_step_equals_the_offline_prediction(small_study, model_dir):
 
 def _live(model, recording, tmp_path, restarts_at=(), camera=False, seconds=None, speed=40, **kwargs):
     with serve_recording(recording, 30.0, speed, restarts_at) as rig:
-        reader = SerialReader(SerialConfig(url=rig.port))
-        reader.open()
-        try:
-            session = LiveSession(model, reader, tmp_path / "live.csv", LiveConfig(seconds=seconds, **kwargs),
-                                  camera=rig.camera if camera else None,
-                                  tracker=MarkerTracker() if camera else None, progress=False)
-            summary = session.run()
-        finally:
-            reader.close()
-    return session, summary, pd.read_csv(tmp_path / "live.csv", keep_default_na=False, na_values=["nan"])
+        return run_live(model, rig.port, tmp_path / "live.csv", LiveConfig(seconds=seconds, **kwargs),
+                        camera=rig.camera if camera else None, progress=False)
 
 
 def test_live_estimates_match_the_offline_prediction_of_the_same_recording(small_study, model_dir, tmp_path):
     model = load_model(model_dir)
     recording = load_study(small_study).test["2"]
-    session, summary, out = _live(model, recording, tmp_path, seconds=len(recording) / 30.0 - 0.5)
+    summary, out = _live(model, recording, tmp_path, seconds=len(recording) / 30.0 - 0.5)
     assert summary["ended"] == "duration reached" and summary["dropped_samples"] == 0
     assert len(out) == summary["samples"] >= len(recording) - 16
     offline = model.predict(out.voltage_v.to_numpy())  # the stream as received, one sequence
@@ -65,9 +55,9 @@ def test_a_restart_is_reported_and_the_model_adapts_without_stopping_the_stream(
     model = load_model(model_dir)
     study = load_study(small_study)
     first, second = study.test[study.tasks()[0]], study.train[study.tasks()[1]]
-    recording = pd.concat([first, second], ignore_index=True)
-    recording["time_s"] = np.arange(len(recording)) / 30.0
-    session, summary, out = _live(model, recording, tmp_path, restarts_at=[len(first)], camera=True,
+    recording, restarts_at = join_recordings([first, second])
+    assert restarts_at == [len(first)]
+    summary, out = _live(model, recording, tmp_path, restarts_at=restarts_at, camera=True,
                                   seconds=len(recording) / 30.0 - 0.5)
     assert summary["restarts"] == 1 and summary["ended"] == "duration reached"
     events = " | ".join(e for _, e in summary["events"])

@@ -55,6 +55,15 @@ def test_smoke_reproduce_writes_the_report(small_study, tmp_path):
     if (SHARED / "data" / "public").is_dir():
         assert {"berkeley_2.27", "thuruthel"} <= set(comparison.study)
     assert (out / "figures" / "comparison.png").stat().st_size > 1000
+    # The final model of trial 0 of every method that ends with one network, ready for live.
+    from driftlib.methods import get_method
+    from driftlib.methods.base import InputCorrection
+    from driftlib.saved_model import load_model
+
+    saved = {p.name for p in (out / "models").iterdir()}
+    assert {"baseline", "tl", "rr_no_adaptive", "cl"} <= saved
+    assert not any(isinstance(get_method(m), InputCorrection) for m in saved)
+    assert load_model(out / "models" / "cl", input_channels=1).method == "cl"
 
 
 @pytest.mark.skipif(not BERKELEY.is_dir(), reason=f"public Berkeley recordings not at {BERKELEY}")
@@ -73,7 +82,10 @@ def test_import_then_reproduce_every_method_on_real_recordings(tmp_path):
 
 def test_bad_reproduce_arguments_are_one_line(tmp_path):
     for args, message in ((["--methods", "cl,magic"], "unknown method 'magic'"),
-                          (["--only", "99"], "no notebook matches --only 99")):
+                          (["--only", "99"], "no notebook matches --only 99"),
+                          (["--data", "/nonexistent", "--only", "99"], "--data /nonexistent is not a folder"),
+                          (["--trials", "0"], "argument --trials"),
+                          (["--seed", "-1"], "argument --seed")):
         result = subprocess.run([sys.executable, "-m", "driftlib", "reproduce", "--out", str(tmp_path / "r"),
                                  *args], cwd=ROOT, capture_output=True, text=True)
         assert result.returncode == 2 and message in result.stderr
@@ -82,10 +94,11 @@ def test_bad_reproduce_arguments_are_one_line(tmp_path):
 
 def test_failing_notebook_stops_the_run_and_says_so(tmp_path):
     out = tmp_path / "report"
+    (tmp_path / "not_a_study").mkdir()
     result = subprocess.run([sys.executable, "-m", "driftlib", "reproduce", "--smoke", "--only", "10",
-                             "--data", str(tmp_path / "no_such_study"), "--out", str(out)],
+                             "--data", str(tmp_path / "not_a_study"), "--out", str(out)],
                             cwd=ROOT, capture_output=True, text=True)
     assert result.returncode == 1
     summary = (out / "summary.md").read_text()
     assert "status: **failed**" in summary and "StudyFormatError" in summary
-    assert "study folder is missing" in result.stderr
+    assert "expected a train/ folder" in result.stderr

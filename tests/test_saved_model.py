@@ -22,10 +22,7 @@ def test_a_saved_model_predicts_and_goes_on_learning_as_before(small_study, tmp_
     tasks = Task.from_study(study, SMOKE.max_samples)
     everything = run_method(method, tasks, SMOKE, seed=3)
     # Fit on all but the last session, save, load, then learn the last one.
-    partial = load_study(small_study)
-    last = tasks[-1].experiment
-    partial.meta.experiments = [e for e in partial.meta.experiments if e != last]
-    model = fit_model(partial, method, SMOKE, seed=3)
+    model = fit_model(load_study(small_study).without([tasks[-1].experiment]), method, SMOKE, seed=3)
     model.save(tmp_path / "model")
     loaded = load_model(tmp_path / "model", input_channels=1)
     t = tasks[-1]

@@ -10,8 +10,11 @@ yields the frames it can prove intact; everything else is counted, nothing
 is guessed.
 
 A sequence number that goes *back* (or repeats right after a start-up
-banner) is a board restart: the parser counts it in ``restarts`` and marks the next frame
-``after_restart``; only forward jumps are dropped samples.
+banner) is a board restart: the parser counts it in ``restarts`` and marks
+the next frame ``after_restart``; only forward jumps are dropped samples.
+Once the banner has given the rate, a frame whose sequence step and time
+step disagree (by more than 0.5 s or 10 %) is one that passed the CRC by
+chance: it is dropped and counted in ``inconsistent_frames``.
 
 Example
 -------
@@ -40,6 +43,7 @@ ADC_REFERENCE_V = 3.3
 MAX_FRAME_BYTES = 48      # '$' + longest payload (31) + '*' + 4 hex digits fits with room
 MAX_COMMENT_BYTES = 160   # banner and other '#' lines
 SEQ_MODULO = 2 ** 32
+MAX_TIMING_SLACK_US = 500_000   # a frame's time may differ this much from seq step x period
 _BANNER = re.compile(rb"^# driftlib-due (\S+) rate_hz=(\d+(?:\.\d+)?)(?:.* frame=(\d+))?")
 _CRC = re.compile(rb"^[0-9A-F]{4}$")
 _PAYLOAD = re.compile(rb"^(\d{1,10}),(\d{1,10}),(\d{1,4}),(\d{1,4})$")
@@ -96,6 +100,7 @@ class ParserStats:
     restarts: int = 0              # the board restarted: banner between frames or seq going back
     restart_seqs: list = field(default_factory=list)   # (last seq before, first seq after)
     old_format_frames: int = 0     # frames with a 2-digit XOR check: firmware of frame version 1
+    inconsistent_frames: int = 0   # intact check, but sequence and time disagree: corrupt, dropped
     firmware_version: str | None = None
     rate_hz: float | None = None
     frame_version: int | None = None
@@ -112,6 +117,7 @@ class FrameParser:
         self._in_comment = False
         self._skipping = False       # inside an overlong line: drop until its newline
         self._last_seq: int | None = None
+        self._last_t_us = 0
         self._restart_pending = False
         self._banner_since_frame = False
 
@@ -188,6 +194,12 @@ class FrameParser:
             return None
         if self._last_seq is not None:
             step = (seq - self._last_seq) % SEQ_MODULO
+            if step < SEQ_MODULO // 2 and not self._consistent(step, t_us):
+                # A frame that passed the CRC by chance (1 in 65536 corruptions):
+                # its sequence jump and its time jump disagree. Trusting it
+                # would count millions of drops, or end a recording early.
+                self.stats.inconsistent_frames += 1
+                return None
             if step >= SEQ_MODULO // 2 or (step == 0 and self._banner_since_frame):
                 # Backwards (or the same number after a start-up banner): the
                 # counter restarted, a reboot. The wrap from 2^32 - 1 to 0 is a
@@ -198,11 +210,19 @@ class FrameParser:
                 lost = step - 1 if step else 0
                 self.stats.dropped_samples += lost
                 self.stats.gaps.append((self._last_seq, seq))
-        self._last_seq = seq
+        self._last_seq, self._last_t_us = seq, t_us
         self._banner_since_frame = False
         self.stats.frames += 1
         after_restart, self._restart_pending = self._restart_pending, False
         return Frame(seq, t_us, a0, a1, after_restart)
+
+    def _consistent(self, step: int, t_us: int) -> bool:
+        """Does a forward sequence step of ``step`` agree with the time step (known rate only)?"""
+        if not self.stats.rate_hz or step == 0:
+            return True
+        elapsed_us = (t_us - self._last_t_us) % SEQ_MODULO
+        expected_us = step * 1e6 / self.stats.rate_hz
+        return abs(elapsed_us - expected_us) <= max(MAX_TIMING_SLACK_US, 0.1 * expected_us)
 
     def _restart(self, last_seq: int, next_seq: int) -> None:
         self.stats.restarts += 1

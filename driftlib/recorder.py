@@ -78,6 +78,7 @@ class RecordingSummary:
     samples_dropped: int = 0             # sequence gaps on the serial link
     samples_without_angle: int = 0       # inside camera gaps longer than max_interp_gap_s
     checksum_errors: int = 0
+    inconsistent_frames: int = 0         # intact check, impossible sequence/time jump: dropped
     parse_errors: int = 0
     overlong_lines: int = 0
     garbage_bytes: int = 0
@@ -140,6 +141,7 @@ def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = Re
         summary.rate_hz, summary.firmware_version = st.rate_hz, st.firmware_version
         summary.samples_dropped, summary.checksum_errors = st.dropped_samples, st.checksum_errors
         summary.parse_errors, summary.overlong_lines = st.parse_errors, st.overlong_lines
+        summary.inconsistent_frames = st.inconsistent_frames
         summary.garbage_bytes = st.garbage_bytes
         summary.disconnects = [[d.down_s, d.up_s, d.attempts] for d in reader.disconnects]
         summary.seconds_recorded = max(float(latest_sensor_t), 0.0)

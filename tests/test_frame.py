@@ -176,3 +176,20 @@ def test_a_version_1_frame_is_named_as_such():
     parser = FrameParser()
     assert parser.feed(b"$12,400000,2051,1203*2D\n") == []
     assert parser.stats.old_format_frames == 1
+
+
+def test_a_corrupt_frame_that_passes_the_crc_is_dropped_not_trusted():
+    """Before: a glitch of seq and time in one frame counted ~1e9 drops, then a restart."""
+    period = 33333
+    good = [encode_frame(s, 1000 + s * period, 2048, 0) for s in range(1, 11)]
+    glitch = encode_frame(1_000_000_011, 4_000_000_000, 2048, 0)   # intact CRC, impossible jump
+    stream = encode_banner("2.0.0", 30) + b"".join(good[:5]) + glitch + b"".join(good[5:])
+    parser = FrameParser()
+    frames = parser.feed(stream)
+    assert [f.seq for f in frames] == list(range(1, 11))
+    s = parser.stats
+    assert s.inconsistent_frames == 1 and s.dropped_samples == 0 and s.restarts == 0
+    # A real gap, where time agrees with the lost samples, is still a gap.
+    parser = FrameParser()
+    parser.feed(encode_banner("2.0.0", 30) + good[0] + encode_frame(300, 1000 + 300 * period, 0, 0))
+    assert parser.stats.dropped_samples == 298 and parser.stats.inconsistent_frames == 0

@@ -112,7 +112,8 @@ def _reproduce(args) -> int:
     config = ReproduceConfig(seed=args.seed, smoke=args.smoke, trials=args.trials,
                              out_dir=args.out, only=tuple(args.only or ()), methods=methods,
                              **({"data_dir": args.data} if args.data else {}),
-                             **({"public_data_dir": args.public_data} if args.public_data else {}))
+                             **({"public_data_dir": args.public_data} if args.public_data else {}),
+                             cluster=args.cluster)
     try:
         reproduce(config)
     except pm.PapermillExecutionError:
@@ -247,9 +248,39 @@ def _live(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from .sweep import SweepConfig, default_trainings, run_sweep
+
+    try:
+        seeds = tuple(NON_NEGATIVE_INT(s) for s in args.seeds.split(",") if s.strip())
+        config = SweepConfig(studies=tuple(args.data), seeds=seeds, methods=args.methods,
+                             trainings=default_trainings(args.set, args.smoke), trials=args.trials,
+                             workers=args.workers, cluster=args.cluster)
+    except (ValueError, argparse.ArgumentTypeError) as err:
+        print(f"sweep: {err}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        print(f"sweep: {out} already exists; pass --overwrite to replace it", file=sys.stderr)
+        return 1
+    table = run_sweep(config)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out, index=False)
+    final = table[table.metric == "rmse"].groupby(["study", "training", "method"]).value.mean().unstack()
+    print(final.round(3).to_string())
+    print(f"{len(table)} rows in {out}")
+    return 0
+
+
 def _bench(args) -> int:
     from .bench import main as bench_main
+    from .methods import resolve
 
+    try:
+        resolve(args.methods)
+    except ValueError as err:
+        print(f"bench: --methods: {err}", file=sys.stderr)
+        return 2
     return bench_main(args)
 
 
@@ -293,6 +324,9 @@ def main(argv=None) -> int:
     rep.add_argument("--public-data", type=Path, default=None,
                      help="folder of the public recordings the comparison notebook imports "
                           "(default: ../shared/data/public beside the checkout)")
+    rep.add_argument("--cluster", default=None,
+                     help="address of a running Dask distributed scheduler (tcp://host:8786) to run the "
+                          "benchmark and comparison trials on (default: local processes)")
     rep.set_defaults(func=_reproduce)
 
     from .reproduce import ROOT
@@ -305,8 +339,24 @@ def main(argv=None) -> int:
     bench.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     bench.add_argument("--no-grid", action="store_true", help="skip the full grid (minutes)")
     bench.add_argument("--compare-plain", action="store_true",
-                       help="also time one adaptive task with the plain PyTorch loop")
+                       help="also time each method's first adaptive task with the plain PyTorch loop")
+    bench.add_argument("--methods", default="all", help="'all' (default) or comma-separated registered names")
     bench.set_defaults(func=_bench)
+
+    sw = sub.add_parser("sweep", help="a grid over studies x training settings x seeds into one table")
+    sw.add_argument("--data", type=_study_folder, nargs="+", required=True, help="study folders")
+    sw.add_argument("--seeds", default="0", help="comma-separated seeds (default 0)")
+    sw.add_argument("--set", action="append", default=[], metavar="NAME[:key=value,...]",
+                    help="a named training setting, e.g. short:adapt_epochs=200,static_epochs=20 "
+                         "(repeatable; default: the paper's settings)")
+    sw.add_argument("--methods", default="all", help="'all' (default) or comma-separated registered names")
+    sw.add_argument("--trials", type=POSITIVE_INT, default=1)
+    sw.add_argument("--workers", type=POSITIVE_INT, default=2, help="local processes (without --cluster)")
+    sw.add_argument("--cluster", default=None, help="address of a running Dask distributed scheduler")
+    sw.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
+    sw.add_argument("--out", type=Path, required=True, help="CSV of the tidy results table")
+    sw.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    sw.set_defaults(func=_sweep)
 
     fit = sub.add_parser("fit", help="train a method over a study's sessions and save the final model")
     fit.add_argument("--data", type=_study_folder, required=True, help="study folder")

@@ -1,14 +1,22 @@
-"""Speed benchmark: ``python -m driftlib bench --json``.
+"""Speed benchmark: ``python -m driftlib bench --json [--compare-plain] [--methods ...]``.
 
-Times, on the default study at the paper's epoch counts and one thread per
-process: the base training (550 epochs on task 0), the mean adaptive task of
-the paper's method (850 epochs, averaged over every task the gate lets
-through in one trial), and the full grid (every method, ``trials`` trials,
-``workers`` processes) - the work of the whole reproduction's benchmark
-notebook. ``--compare-plain`` also times one adaptive task with the plain
-PyTorch loop, the reference the fast engine must equal. It also times live
-inference: one sample at a time with the LSTM's state carried on, as
-``python -m driftlib live`` runs it (``live_inference_khz``).
+Times, on a study (the default one by default) at the paper's epoch counts
+and one thread per process:
+
+- ``base_training_s``: the base training (550 epochs on task 0);
+- ``methods``: for every method (all registered ones by default), one trial
+  over the tasks from the same base model; ``adaptive_task_mean_s`` and
+  ``adaptive_task_max_s`` over the tasks it trained on (an input
+  correction: over the recordings it corrected). With ``--compare-plain``
+  the method's first adaptive task again with the plain PyTorch loop
+  (``engine="plain"``, the reference the fast engine must equal) in the
+  same run, and the ratio ``plain_over_fast``;
+- ``full_grid_s``: the grid of those methods, ``trials`` trials on
+  ``workers`` processes - the work of the benchmark notebook;
+- ``live_inference_khz``: live inference, one sample at a time with the
+  LSTM's state carried on, as ``python -m driftlib live`` runs it;
+- ``peak_rss_mb``: the largest resident memory of this process and of any
+  process it started (the grid's workers).
 """
 from __future__ import annotations
 
@@ -21,7 +29,10 @@ from pathlib import Path
 from .benchmark import GridConfig, configure_torch, run_grid
 from .hysteresis import ensure_base
 from .live import inference_benchmark
-from .strategies import Task, TrainingConfig, TrialSeeds, run_method, train_base
+from .methods import get_method, resolve
+from .methods.base import ContinualMethod
+from .reproduce import peak_rss_mb
+from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, train_base
 from .study import load_study
 
 __all__ = ["bench"]
@@ -31,39 +42,63 @@ def _say(message):
     print(message, file=sys.stderr, flush=True)
 
 
+def _adaptive_seconds(result) -> list[float]:
+    """Seconds of the tasks after the base that the method worked on.
+
+    A gated method: the tasks its gate let through. Any other: the tasks it
+    trained on, or (an input correction) the recordings it corrected; the
+    baseline never works again after the base.
+    """
+    if result.gate:
+        return [sec for (_, trained, _), sec in zip(result.gate, result.train_seconds[1:]) if trained]
+    return [sec for sec, labelled in zip(result.train_seconds[1:], result.labelled[1:]) if labelled or sec > 0]
+
+
 def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
-          compare_plain: bool = False, seed: int = 0) -> dict:
-    """Run the timings; return them as a dict (seconds)."""
+          compare_plain: bool = False, seed: int = 0, methods=("all",)) -> dict:
+    """Run the timings; return them as a dict (seconds, unless a key says otherwise)."""
     configure_torch()
     study = load_study(data_dir)
     ensure_base(study)
     config = TrainingConfig()
     tasks = Task.from_study(study, config.max_samples)
+    names = resolve(methods)
     start = time.perf_counter()
     base = train_base(tasks[0], config, TrialSeeds(seed, 0).torch("base"))
-    out = {"base_training_s": round(time.perf_counter() - start, 2)}
+    out = {"base_training_s": round(time.perf_counter() - start, 2), "methods": {}}
     _say(f"base training: {out['base_training_s']} s")
     live = inference_benchmark(base)  # per-sample, state carried on: what `live` does per frame
     out["live_inference_khz"], out["live_inference_p99_us"] = live["rate_khz"], live["p99_us"]
     _say(f"live inference: {live['rate_khz']} kHz per sample (p99 {live['p99_us']} us)")
-    cl = run_method("cl", tasks, config, seed, base=base, progress=_say)
-    adapted = [sec for (t, trained, _), sec in zip(cl.gate, cl.train_seconds[1:]) if trained]
-    out["adaptive_task_s"] = round(sum(adapted) / len(adapted), 2) if adapted else None
-    out["adaptive_task_max_s"] = round(max(adapted), 2) if adapted else None
-    if compare_plain:
-        plain = replace(config, engine="plain")
-        res = run_method("cl", tasks[:2], plain, seed, base=base, progress=_say)
-        out["plain_adaptive_task_s"] = round(res.train_seconds[1], 2)
+    shared = SharedModels(tasks, config, TrialSeeds(seed, 0), base=base)
+    for name in names:
+        method = get_method(name)
+        result = method.run(tasks, config, shared, lambda message: None)
+        seconds = _adaptive_seconds(result)
+        row = {"adaptive_task_mean_s": round(sum(seconds) / len(seconds), 3) if seconds else None,
+               "adaptive_task_max_s": round(max(seconds), 3) if seconds else None,
+               "adaptive_tasks": len(seconds)}
+        if compare_plain and isinstance(method, ContinualMethod) and seconds:
+            first = next(t for t in range(1, len(tasks)) if result.labelled[t])
+            plain = replace(config, engine="plain")
+            plain_shared = SharedModels([tasks[0], tasks[first]], plain, TrialSeeds(seed, 0), base=base)
+            again = method.run([tasks[0], tasks[first]], plain, plain_shared, lambda message: None)
+            fast_s = result.train_seconds[first]
+            row["plain_adaptive_task_s"] = round(again.train_seconds[1], 3)
+            row["plain_over_fast"] = round(again.train_seconds[1] / fast_s, 2) if fast_s else None
+        out["methods"][name] = row
+        _say(f"{name}: " + ", ".join(f"{k} {v}" for k, v in row.items()))
     if grid:
         start = time.perf_counter()
-        run_grid(tasks, GridConfig(trials=trials, workers=workers, seed=seed, training=config),
+        run_grid(tasks, GridConfig(methods=names, trials=trials, workers=workers, seed=seed, training=config),
                  progress=_say)
         out["full_grid_s"] = round(time.perf_counter() - start, 1)
-    out.update({"trials": trials, "workers": workers, "tasks": len(tasks)})
+    out.update({"trials": trials, "workers": workers, "tasks": len(tasks), "peak_rss_mb": peak_rss_mb()})
     return out
 
 
 def main(args) -> int:
-    result = bench(args.data, args.trials, args.workers, not args.no_grid, args.compare_plain, args.seed)
+    result = bench(args.data, args.trials, args.workers, not args.no_grid, args.compare_plain, args.seed,
+                   args.methods)
     print(json.dumps(result) if args.json else "\n".join(f"{k}: {v}" for k, v in result.items()))
     return 0

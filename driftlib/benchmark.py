@@ -20,7 +20,11 @@ not depend on ``workers``.
 from __future__ import annotations
 
 import json
-from concurrent.futures import ProcessPoolExecutor
+import multiprocessing
+import queue as queue_module
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -31,15 +35,19 @@ from . import metrics
 from .methods import PAPER_METHODS, get_method, resolve
 from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, random_init_rmse
 
-__all__ = ["GridConfig", "GridResult", "run_trial", "run_grid", "run_or_load", "configure_torch"]
+__all__ = ["GridConfig", "GridResult", "GridProgress", "run_trial", "execute_trials", "run_grid", "run_or_load",
+           "configure_torch", "stderr_line"]
 
 
 @dataclass(frozen=True)
 class GridConfig:
-    """Which methods, how many trials, from which seed, on how many processes.
+    """Which methods, how many trials, from which seed, on how many processes or which cluster.
 
     methods : registered method names (see :func:`driftlib.methods.resolve`;
         ``("all",)`` is every registered method).
+    cluster : address of a running Dask distributed scheduler to send the
+        trials to (see :func:`execute_trials`); where trials run does not
+        enter the manifest, since it does not change the numbers.
     """
 
     methods: tuple = PAPER_METHODS
@@ -47,6 +55,7 @@ class GridConfig:
     seed: int = 0
     workers: int = 2
     training: TrainingConfig = field(default_factory=TrainingConfig)
+    cluster: str | None = None     # a Dask scheduler's address; None: the local process pool
 
     def __post_init__(self):
         object.__setattr__(self, "methods", resolve(self.methods))
@@ -138,13 +147,62 @@ def _rows(method, trial, res, tasks, random_rmse):
     return rows
 
 
+def stderr_line(message: str) -> None:
+    """Print one progress line on stderr (where ``reproduce`` shows a notebook's progress)."""
+    print(message, file=sys.stderr, flush=True)
+
+
+class GridProgress:
+    """How far a grid is: method runs and tasks done per trial, elapsed and remaining time.
+
+    ``trials`` counts the jobs (a grid's trials; a sweep's every study x
+    configuration x seed x trial), each reported under its number.
+
+    The trials report each finished method run (:meth:`method_done`); one
+    line is said per run, e.g. ``grid 7/20 runs (63/180 tasks) | trials done
+    1/5, running 1 at 3/4 | cl of trial 1 took 40 s | 2.0 min, about 3.7 min
+    left``. The estimate assumes
+    the remaining runs take as long as the finished ones did on average.
+    """
+
+    def __init__(self, trials: int, methods: int, tasks: int, say=stderr_line, clock=time.monotonic):
+        self.trials, self.methods, self.tasks = trials, methods, tasks
+        self.say, self.clock = say, clock
+        self.start = clock()
+        self.per_trial = [0] * trials
+
+    @property
+    def done(self) -> int:
+        return sum(self.per_trial)
+
+    def method_done(self, trial: int, method: str, seconds: float) -> str:
+        self.per_trial[trial] += 1
+        total = self.trials * self.methods
+        elapsed = self.clock() - self.start
+        left = elapsed / self.done * (total - self.done)
+        finished = sum(n == self.methods for n in self.per_trial)
+        running = ", ".join(f"{t} at {n}/{self.methods}" for t, n in enumerate(self.per_trial) if 0 < n < self.methods)
+        trials = f"trials done {finished}/{self.trials}" + (f", running {running}" if running else "")
+        line = (f"grid {self.done}/{total} runs ({self.done * self.tasks}/{total * self.tasks} tasks) | {trials} | "
+                f"{method} of trial {trial} took {seconds:.0f} s | {elapsed / 60:.1f} min, "
+                f"about {left / 60:.1f} min left")
+        self.say(line)
+        return line
+
+    def put(self, event) -> None:
+        """``(trial, method, seconds)``, as a trial's ``events`` queue receives it."""
+        self.method_done(*event)
+
+
 def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, seed: int,
-              progress=print, models_dir=None, study_meta=None) -> dict:
+              progress=print, models_dir=None, study_meta=None, events=None, progress_key=None) -> dict:
     """One trial of every method (names or objects); the shared models are trained once.
 
     With ``models_dir`` (and the study's ``study_meta``) each method's final
     model is saved to ``models_dir/<method>`` (:mod:`driftlib.saved_model`),
-    for the methods that end with one network.
+    for the methods that end with one network. ``events``: a queue that gets
+    ``(progress_key, method, seconds)`` after each method (a grid's progress;
+    the key is the trial number unless given).
     """
     configure_torch()
     seeds = TrialSeeds(seed, trial)
@@ -154,8 +212,11 @@ def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, se
     shared = SharedModels(tasks, config, seeds)
     for method in methods:
         m = get_method(method) if isinstance(method, str) else method
+        start = time.perf_counter()
         res = m.run(tasks, config, shared, lambda message: progress(f"trial {trial}: {message}"))
         method = m.name
+        if events is not None:
+            events.put((trial if progress_key is None else progress_key, method, time.perf_counter() - start))
         if models_dir is not None and res.final is not None:
             from .saved_model import from_result
 
@@ -172,14 +233,66 @@ def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, se
     return out
 
 
-def _run_trial_star(job: dict):
-    import sys
-
-    # Progress goes to stderr, so that stdout stays for results (bench --json).
-    return run_trial(**job, progress=lambda m: print(m, file=sys.stderr, flush=True))
+def _run_trial_quietly(job: dict):
+    # A worker's per-task messages would interleave; the parent says one line per method run.
+    return run_trial(**job, progress=lambda message: None)
 
 
-def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=print, models_dir=None,
+def execute_trials(jobs: list[dict], workers: int = 2, cluster: str | None = None,
+                   tracker: GridProgress | None = None) -> list[dict]:
+    """``run_trial(**job)`` for every job, results in the jobs' order.
+
+    Where: in this process (``workers`` 1 or a single job), on a local pool
+    of ``workers`` processes (the default), or - with ``cluster``, the
+    address of a running Dask distributed scheduler (``tcp://host:8786``) -
+    on that cluster's workers, which must have driftlib installed. Every
+    trial is seeded by its seed and number alone, so where it ran does not
+    change its numbers. ``tracker`` hears of each method run as it ends
+    (on a cluster: of a trial's runs as the trial ends).
+    """
+    if cluster:
+        from distributed import Client, as_completed
+
+        with Client(cluster, timeout="10s") as client:
+            futures = client.map(_run_trial_quietly, jobs, pure=False)
+            index = {f.key: i for i, f in enumerate(futures)}
+            parts = [None] * len(jobs)
+            for future in as_completed(futures):
+                i = index[future.key]
+                parts[i] = future.result()
+                if tracker is not None:
+                    for method, seconds in _method_seconds(parts[i]).items():
+                        key = jobs[i].get("progress_key")
+                        tracker.method_done(jobs[i]["trial"] if key is None else key, method, seconds)
+            return parts
+    if workers > 1 and len(jobs) > 1:
+        with multiprocessing.Manager() as manager, \
+                ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+            events = manager.Queue()
+            futures = [pool.submit(_run_trial_quietly, {**job, "events": events}) for job in jobs]
+            pending = set(futures)
+            while pending:
+                _, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+                while True:
+                    try:
+                        event = events.get_nowait()
+                    except queue_module.Empty:
+                        break
+                    if tracker is not None:
+                        tracker.put(event)
+            return [f.result() for f in futures]
+    return [run_trial(**job, progress=lambda message: None, events=tracker) for job in jobs]
+
+
+def _method_seconds(part: dict) -> dict:
+    """Seconds each method of a finished trial took, from its timings rows."""
+    seconds: dict = {}
+    for method, _, _, sec in part["timings"]:
+        seconds[method] = seconds.get(method, 0.0) + sec
+    return seconds
+
+
+def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=stderr_line, models_dir=None,
              study_meta=None) -> GridResult:
     """Every method, ``grid.trials`` times, over ``tasks``; trials in parallel processes.
 
@@ -187,6 +300,8 @@ def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=print,
     registered in the calling process (a notebook, a test) runs there too.
     With ``models_dir`` and ``study_meta`` the final models of trial 0 are
     saved there, one folder per method (see :func:`run_trial`).
+    ``progress`` gets one :class:`GridProgress` line per finished method run
+    (on stderr by default: under ``reproduce`` it reaches the terminal).
     """
     if models_dir is not None and study_meta is None:
         raise ValueError("saving the models (models_dir) needs the study's metadata (study_meta)")
@@ -194,11 +309,8 @@ def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=print,
     jobs = [{"tasks": tasks, "methods": methods, "config": grid.training, "trial": trial, "seed": grid.seed,
              "models_dir": models_dir if trial == 0 else None, "study_meta": study_meta}
             for trial in range(grid.trials)]
-    if grid.workers > 1 and grid.trials > 1:
-        with ProcessPoolExecutor(max_workers=min(grid.workers, grid.trials)) as pool:
-            parts = list(pool.map(_run_trial_star, jobs))
-    else:
-        parts = [run_trial(**job, progress=progress) for job in jobs]
+    tracker = GridProgress(grid.trials, len(methods), len(tasks), progress)
+    parts = execute_trials(jobs, grid.workers, grid.cluster, tracker)
     cols = {"results": ["method", "trial", "task", "metric", "value"],
             "losses": ["method", "trial", "task", "phase", "epoch", "loss"],
             "gate": ["method", "trial", "task", "trained", "min_distance_v"],
@@ -210,7 +322,7 @@ def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=print,
                       frames["timings"], experiments, grid.manifest(experiments))
 
 
-def run_or_load(tasks: list[Task], grid: GridConfig, tables_dir: str | Path, progress=print) -> GridResult:
+def run_or_load(tasks: list[Task], grid: GridConfig, tables_dir: str | Path, progress=stderr_line) -> GridResult:
     """The grid saved in ``tables_dir`` if it was run with the same settings, else run and save it.
 
     "The same settings" is the manifest: methods, trials, seed, every

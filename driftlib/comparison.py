@@ -35,7 +35,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from .benchmark import GridConfig, run_or_load
+from .benchmark import GridConfig, stderr_line, run_or_load
 from .hysteresis import ensure_base
 from .methods import method_color, method_label
 from .plots import save
@@ -56,7 +56,7 @@ METRICS = ("drifted_rmse", "base_rmse", "bwt", "forgetting", "labelled_per_sessi
 
 
 def prepare_studies(default_dir, public_dir, out_dir, names=("default", *PUBLIC_STUDIES),
-                    progress=print) -> dict[str, Path]:
+                    progress=stderr_line) -> dict[str, Path]:
     """Study folders by name: ``default`` is ``default_dir``; public ones are imported into ``out_dir``.
 
     A public study whose source folder is absent is left out with a message
@@ -89,7 +89,7 @@ def prepare_studies(default_dir, public_dir, out_dir, names=("default", *PUBLIC_
 
 
 def run_comparison(studies: dict, make_grid, tables_dir, reuse: dict | None = None,
-                   progress=print) -> dict[str, pd.DataFrame]:
+                   progress=stderr_line) -> dict[str, pd.DataFrame]:
     """``results`` of one grid per study; a study named in ``reuse`` reads/writes that folder.
 
     ``make_grid(study) -> GridConfig`` gives each loaded study its grid (a

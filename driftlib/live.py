@@ -51,7 +51,7 @@ from .gate import signal_distance
 from .stopping import StopOnInterrupt
 
 __all__ = ["StreamingEstimator", "StreamGate", "LiveConfig", "LiveSession", "run_live", "session_report",
-           "inference_benchmark"]
+           "evaluate_stream_gate", "inference_benchmark"]
 
 
 def _sigmoid(x):
@@ -427,6 +427,49 @@ def session_report(model, stream, truth_deg, restarts_at=(), names=None):
                      "board_restarts": int(events.iloc[a:b].str.contains("restarted").sum()),
                      "max_offline_gap_deg": float(np.max(np.abs(estimate[a:b] - offline[a:b])))})
     return pd.DataFrame(rows)
+
+
+def evaluate_stream_gate(study, window_samples: int = 200, check_every_samples: int = 30,
+                         max_samples: int = 1600) -> dict:
+    """How the stream gate does on a study, each session held out in turn (no training needed).
+
+    For every session h after the base: the gate knows the first cycle of
+    every other session (as a model's gate buffer would) and is calibrated
+    on their training recordings, as :class:`LiveSession` calibrates it.
+    Then every learnt session's test recording is streamed (an alarm there
+    is a false alarm) and so is h's (an alarm there is a detected restart).
+
+    >>> from driftlib.twin import SCENARIOS, simulate_study
+    >>> from driftlib.study import load_study
+    >>> import tempfile
+    >>> folder = tempfile.mkdtemp()
+    >>> _ = simulate_study(SCENARIOS["small"], seed=7, out=folder)
+    >>> sorted(evaluate_stream_gate(load_study(folder)))
+    ['detected', 'false_alarms', 'held_out_sessions', 'learnt_recordings']
+    """
+    ids = study.tasks()
+    false_alarms = streams = detected = 0
+
+    def alarms(gate, signal):
+        gate.reset()
+        gate.seen = 0
+        for v in signal:
+            gate.update(v)
+            if gate.alarm:
+                return True
+        return False
+
+    for held_out in ids[1:]:
+        learnt = [e for e in ids if e != held_out]
+        train = [study.train[e].voltage_v.to_numpy()[:max_samples] for e in learnt]
+        gate = StreamGate([t[:window_samples] for t in train], window_samples, check_every_samples)
+        gate.threshold_v = gate.calibrate(train)
+        for e in learnt:
+            streams += 1
+            false_alarms += alarms(gate, study.test[e].voltage_v.to_numpy()[:max_samples])
+        detected += alarms(gate, study.test[held_out].voltage_v.to_numpy()[:max_samples])
+    return {"false_alarms": false_alarms, "learnt_recordings": streams, "detected": detected,
+            "held_out_sessions": len(ids) - 1}
 
 
 def inference_benchmark(net, samples: int = 20000, seed: int = 0) -> dict:

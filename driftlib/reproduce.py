@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["ReproduceConfig", "notebooks", "reproduce", "ROOT"]
+__all__ = ["ReproduceConfig", "notebooks", "reproduce", "peak_rss_mb", "ROOT"]
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = ROOT / "notebooks"
@@ -40,6 +40,8 @@ class ReproduceConfig:
     only : notebook name prefixes to run (all when empty).
     public_data_dir : the public recordings the comparison notebook imports
         (``../shared/data/public`` beside the checkout; skipped where absent).
+    cluster : a Dask distributed scheduler's address; the benchmark and
+        comparison notebooks send their trials there (None: local processes).
     """
 
     data_dir: Path = ROOT / "data" / "default"
@@ -50,6 +52,20 @@ class ReproduceConfig:
     methods: tuple = ("all",)
     only: tuple = ()
     public_data_dir: Path = ROOT.parent / "shared" / "data" / "public"
+    cluster: str | None = None
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory (MB) of this process, or of the largest process it has waited for.
+
+    The kernels papermill starts, and the grid's workers they start, count
+    once they have ended.
+    """
+    import resource
+
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return round(max(own, children) / 1024, 1)  # Linux reports KiB
 
 
 def notebooks(folder: Path = NOTEBOOKS) -> list[Path]:
@@ -57,8 +73,11 @@ def notebooks(folder: Path = NOTEBOOKS) -> list[Path]:
     return sorted(p for p in folder.glob("[0-9][0-9]_*.ipynb"))
 
 
-def _write_summary(out: Path, status: str, done: list[tuple[str, float]], error: str = "") -> None:
+def _write_summary(out: Path, status: str, done: list[tuple[str, float]], error: str = "",
+                   peak_mb: float | None = None) -> None:
     lines = ["# driftlib report", "", f"status: **{status}**", ""]
+    if peak_mb is not None:
+        lines += [f"total {sum(s for _, s in done):.0f} s; peak resident memory {peak_mb} MB", ""]
     if error:
         lines += ["```", error, "```", ""]
     lines += ["## Notebooks", ""]
@@ -90,7 +109,7 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
     params = {"DATA_DIR": str(Path(config.data_dir).resolve()), "OUT_DIR": str(out),
               "SEED": config.seed, "SMOKE": config.smoke, "TRIALS": config.trials,
               "METHODS": ",".join(resolve(config.methods)),
-              "PUBLIC_DATA_DIR": str(Path(config.public_data_dir).resolve())}
+              "PUBLIC_DATA_DIR": str(Path(config.public_data_dir).resolve()), "CLUSTER": config.cluster}
     todo = [nb for nb in notebooks() if not config.only or nb.name.startswith(tuple(config.only))]
     if not todo:
         raise ValueError(f"no notebook matches --only {' '.join(config.only)}; the notebooks are "
@@ -106,7 +125,9 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
         try:
             pm.execute_notebook(str(nb), str(out / "notebooks" / nb.name),
                                 parameters={k: v for k, v in params.items() if k in declared},
-                                cwd=str(NOTEBOOKS), kernel_name="python3", progress_bar=False)
+                                cwd=str(NOTEBOOKS), kernel_name="python3", progress_bar=False,
+                                # What cells print to stderr (the grid's progress) reaches this terminal.
+                                stderr_file=sys.stderr)
         except pm.PapermillExecutionError as err:
             message = f"{nb.name}, cell {err.exec_count}: {err.ename}: {err.evalue}"
             _write_summary(out, "failed", done, message)
@@ -115,6 +136,7 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
         done.append((nb.name, time.time() - start))
         print(f"[{i}/{len(todo)}] {nb.name} done in {done[-1][1]:.1f} s", flush=True)
         _write_summary(out, "unfinished", done)
-    _write_summary(out, "complete", done)
-    print(f"report: {out / 'summary.md'}", flush=True)
+    _write_summary(out, "complete", done, peak_mb=peak_rss_mb())
+    print(f"report: {out / 'summary.md'}; peak resident memory {peak_rss_mb()} MB "
+          f"(the largest process: a kernel or a grid worker)", flush=True)
     return out

@@ -40,10 +40,15 @@ def test_every_declared_parameter_is_used():
 
 def test_smoke_reproduce_writes_the_report(small_study, tmp_path):
     out = tmp_path / "report"
-    subprocess.run([sys.executable, "-m", "driftlib", "reproduce", "--smoke", "--trials", "2",
-                    "--data", str(small_study), "--out", str(out)], check=True, cwd=ROOT)
+    run = subprocess.run([sys.executable, "-m", "driftlib", "reproduce", "--smoke", "--trials", "2",
+                          "--data", str(small_study), "--out", str(out)], check=True, cwd=ROOT,
+                         capture_output=True, text=True)
     summary = (out / "summary.md").read_text()
-    assert "status: **complete**" in summary
+    assert "status: **complete**" in summary and "peak resident memory" in summary
+    # The grids' progress inside the notebooks reaches the terminal, one line per method run.
+    grid_lines = [line for line in run.stderr.splitlines() if line.startswith("grid ")]
+    assert len(grid_lines) >= 2 * len(method_names()) and "min left" in grid_lines[-1]
+    assert "peak resident memory" in run.stdout
     for nb in notebooks():
         assert (out / "notebooks" / nb.name).is_file()
     for name in ("fig2_signal_distribution.png", "fig3_hysteresis_area.png"):

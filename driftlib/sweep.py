@@ -1,0 +1,111 @@
+"""Sweeps: a grid over studies x training configurations x seeds, as one tidy results table.
+
+``python -m driftlib sweep --data STUDY [STUDY ...] --seeds 0,1,2 --set NAME:key=value,...``
+runs every method (``--methods``) for ``--trials`` trials of every
+combination and writes one table with the columns ``study, training,
+seed, method, trial, task, metric, value`` (the metrics of
+:mod:`driftlib.benchmark`). The trials run on the local process pool, or on
+an existing Dask distributed cluster with ``--cluster tcp://HOST:8786``
+(:func:`driftlib.benchmark.execute_trials`); a trial's numbers depend only
+on its seed and number, so the table is the same wherever it ran
+(``tests/test_sweep.py`` checks it on a ``LocalCluster``).
+
+Example
+-------
+>>> parse_setting("short:adapt_epochs=200,static_epochs=20")
+('short', {'adapt_epochs': 200, 'static_epochs': 20})
+>>> parse_setting("paper")
+('paper', {})
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import pandas as pd
+
+from .benchmark import GridProgress, execute_trials, stderr_line
+from .hysteresis import ensure_base
+from .methods import get_method, resolve
+from .strategies import Task, TrainingConfig
+from .study import load_study
+
+__all__ = ["SweepConfig", "parse_setting", "default_trainings", "run_sweep"]
+
+COLUMNS = ["study", "training", "seed", "method", "trial", "task", "metric", "value"]
+
+
+def parse_setting(text: str) -> tuple[str, dict]:
+    """``NAME`` or ``NAME:key=value,key=value`` -> (name, TrainingConfig overrides)."""
+    name, _, assignments = text.partition(":")
+    if not name.strip():
+        raise ValueError(f"a training setting needs a name before ':', got {text!r}")
+    known = {f for f in TrainingConfig.__dataclass_fields__ if f != "loss"}
+    overrides = {}
+    for item in filter(None, (a.strip() for a in assignments.split(","))):
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if not eq or key not in known:
+            raise ValueError(f"{item!r} in setting {name!r}: expected key=value with key one of {sorted(known)}")
+        default = getattr(TrainingConfig(), key)
+        try:
+            overrides[key] = value.strip() if isinstance(default, str) else type(default)(value)
+        except ValueError:
+            raise ValueError(f"{item!r} in setting {name!r}: {key} takes a {type(default).__name__}") from None
+    return name.strip(), overrides
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """What a sweep runs: every combination of studies, trainings and seeds, ``trials`` each.
+
+    trainings : name -> TrainingConfig (default: the paper's settings, "paper").
+    """
+
+    studies: tuple
+    seeds: tuple = (0,)
+    trainings: dict = field(default_factory=lambda: {"paper": TrainingConfig()})
+    methods: tuple = ("all",)
+    trials: int = 1
+    workers: int = 2
+    cluster: str | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "methods", resolve(self.methods))
+        if not self.studies or not self.seeds or not self.trainings:
+            raise ValueError("a sweep needs at least one study, one seed and one training setting")
+        if isinstance(self.trials, bool) or not isinstance(self.trials, int) or self.trials < 1:
+            raise ValueError(f"SweepConfig.trials must be an integer >= 1, got {self.trials!r}")
+
+
+def run_sweep(config: SweepConfig, progress=stderr_line) -> pd.DataFrame:
+    """Every study x training x seed x trial, each trial one job; the tidy table (see module doc)."""
+    methods = tuple(get_method(m) for m in config.methods)
+    jobs, labels, all_tasks = [], [], []
+    for study_path in config.studies:
+        study = load_study(study_path)
+        ensure_base(study)
+        for training_name, training in config.trainings.items():
+            tasks = Task.from_study(study, training.max_samples)
+            for seed in config.seeds:
+                for trial in range(config.trials):
+                    jobs.append({"tasks": tasks, "methods": methods, "config": training, "trial": trial,
+                                 "seed": int(seed), "progress_key": len(jobs)})
+                    labels.append((Path(study_path).name, training_name, int(seed)))
+                    all_tasks.append(tasks)
+    progress(f"sweep: {len(jobs)} trials of {len(methods)} methods "
+             f"({len(config.studies)} studies x {len(config.trainings)} settings x {len(config.seeds)} seeds x "
+             f"{config.trials} trials) on {config.cluster or f'{config.workers} local processes'}")
+    tracker = GridProgress(len(jobs), len(methods), len(all_tasks[0]) if all_tasks else 0, progress)
+    parts = execute_trials(jobs, config.workers, config.cluster, tracker)
+    rows = []
+    for (study, training, seed), part in zip(labels, parts):
+        rows += [(study, training, seed, *row) for row in part["results"]]
+    return pd.DataFrame(rows, columns=COLUMNS)
+
+
+def default_trainings(settings, smoke: bool = False) -> dict:
+    """Named TrainingConfigs from ``--set`` texts (the paper's settings alone when none)."""
+    base = TrainingConfig().smoke() if smoke else TrainingConfig()
+    named = dict(parse_setting(s) for s in settings) if settings else {"paper": {}}
+    return {name: replace(base, **overrides) for name, overrides in named.items()}

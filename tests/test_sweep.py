@@ -1,0 +1,62 @@
+"""Sweeps: one tidy table over studies x settings x seeds, the same on a Dask cluster as locally."""
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from driftlib.benchmark import GridProgress
+from driftlib.strategies import TrainingConfig
+from driftlib.sweep import SweepConfig, default_trainings, parse_setting, run_sweep
+from tests.conftest import ROOT
+
+
+def _config(small_study, **kwargs):
+    trainings = {"smoke": TrainingConfig().smoke(), "shorter": TrainingConfig().smoke().with_epochs(adapt_epochs=3)}
+    return SweepConfig(studies=(str(small_study),), seeds=(0, 1), trainings=trainings, methods=("tl", "rezero"),
+                       trials=2, **kwargs)
+
+
+def test_sweep_on_a_local_dask_cluster_gives_the_local_pool_s_table(small_study):
+    distributed = pytest.importorskip("distributed")
+    local = run_sweep(_config(small_study, workers=2), progress=lambda line: None)
+    assert set(local.training) == {"smoke", "shorter"} and set(local.seed) == {0, 1}
+    assert set(local.method) == {"tl", "rezero", "random_init"} and set(local.trial) == {0, 1}
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+                                  processes=True) as cluster:
+        lines = []
+        remote = run_sweep(_config(small_study, cluster=cluster.scheduler_address), progress=lines.append)
+    # Every number but the seconds each task took is the same wherever the trial ran.
+    timing = local.metric == "train_seconds"
+    assert (remote.metric == "train_seconds").equals(timing)
+    pd.testing.assert_frame_equal(local[~timing], remote[~timing])
+    assert sum(line.startswith("grid ") for line in lines) == 2 * 2 * 2 * 2  # every method run of 8 trials
+
+
+def test_settings_and_progress_lines():
+    assert parse_setting("a:adapt_epochs=5,gate_threshold_v=0.001") == ("a", {"adapt_epochs": 5,
+                                                                             "gate_threshold_v": 0.001})
+    with pytest.raises(ValueError, match="expected key=value"):
+        parse_setting("a:speed=3")
+    assert default_trainings([], smoke=True)["paper"] == TrainingConfig().smoke()
+    now = [0.0]
+    lines = []
+    tracker = GridProgress(trials=2, methods=2, tasks=3, say=lines.append, clock=lambda: now[0])
+    now[0] = 60.0
+    tracker.put((0, "cl", 60.0))
+    assert lines[-1].startswith("grid 1/4 runs (3/12 tasks) | trials done 0/2, running 0 at 1/2 | cl of trial 0")
+    assert "about 3.0 min left" in lines[-1]
+
+
+def test_sweep_command_writes_one_table(small_study, tmp_path):
+    out = tmp_path / "sweep.csv"
+    result = subprocess.run([sys.executable, "-m", "driftlib", "sweep", "--data", str(small_study), "--seeds", "0,1",
+                             "--methods", "tl", "--smoke", "--set", "a", "--set", "b:adapt_epochs=3", "--out", str(out)],
+                            cwd=ROOT, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    table = pd.read_csv(out)
+    assert list(table.columns) == ["study", "training", "seed", "method", "trial", "task", "metric", "value"]
+    assert set(table.training) == {"a", "b"} and "grid 4/4 runs" in result.stderr
+    bad = subprocess.run([sys.executable, "-m", "driftlib", "sweep", "--data", str(small_study), "--set", "a:x=1",
+                          "--out", str(tmp_path / "x.csv")], cwd=ROOT, capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "expected key=value" in bad.stderr

@@ -277,7 +277,7 @@ class LiveSession:
         last_cam_t = None
         camera_done = self.camera is None
         host_start = None
-        t = 0.0
+        t, angle = 0.0, float("nan")
         last_print = time.monotonic()
         printed_samples, printed_time = 0, time.monotonic()
         ended = "stream ended"

@@ -341,6 +341,7 @@ def main(argv=None) -> int:
     bench.add_argument("--compare-plain", action="store_true",
                        help="also time each method's first adaptive task with the plain PyTorch loop")
     bench.add_argument("--methods", default="all", help="'all' (default) or comma-separated registered names")
+    bench.add_argument("--smoke", action="store_true", help="tiny epochs, for tests (the timings mean nothing)")
     bench.set_defaults(func=_bench)
 
     sw = sub.add_parser("sweep", help="a grid over studies x training settings x seeds into one table")

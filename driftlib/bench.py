@@ -13,6 +13,8 @@ and one thread per process:
   same run, and the ratio ``plain_over_fast``;
 - ``full_grid_s``: the grid of those methods, ``trials`` trials on
   ``workers`` processes - the work of the benchmark notebook;
+- ``whole_network_step_ms``: where a whole-network training step's time
+  goes (:func:`step_breakdown_ms`);
 - ``live_inference_khz``: live inference, one sample at a time with the
   LSTM's state carried on, as ``python -m driftlib live`` runs it;
 - ``peak_rss_mb``: the largest resident memory of this process and of any
@@ -20,6 +22,7 @@ and one thread per process:
 """
 from __future__ import annotations
 
+import copy
 import json
 import sys
 import time
@@ -35,7 +38,7 @@ from .reproduce import peak_rss_mb
 from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, train_base
 from .study import load_study
 
-__all__ = ["bench"]
+__all__ = ["bench", "step_breakdown_ms"]
 
 
 def _say(message):
@@ -54,13 +57,62 @@ def _adaptive_seconds(result) -> list[float]:
     return [sec for sec, labelled in zip(result.train_seconds[1:], result.labelled[1:]) if labelled or sec > 0]
 
 
+def step_breakdown_ms(net, steps: int = 300) -> dict:
+    """Where one whole-network training step's time goes (ms, one thread, a 128-sample batch).
+
+    The parts of the plain autograd step of ``rr_no_adaptive``/``finetune``:
+    the LSTM's forward and backward alone, the MLP's (LSTM features to
+    angle) alone, Adam's update, and whole steps without and with a replay
+    batch.
+    """
+    import torch
+
+    net = copy.deepcopy(net)
+    net.freeze("all", frozen=False)
+    generator = torch.Generator().manual_seed(0)
+    x, y = torch.randn(128, 1, generator=generator), torch.randn(128, 1, generator=generator)
+    features = torch.randn(128, 16, generator=generator, requires_grad=True)
+    optimizer = torch.optim.Adam(net.parameters(), 1e-3)
+
+    def timed(fn):
+        for _ in range(20):
+            fn()
+        start = time.perf_counter()
+        for _ in range(steps):
+            fn()
+        return round((time.perf_counter() - start) / steps * 1e3, 3)
+
+    def lstm():
+        net.static.lstm(x)[0].sum().backward()
+
+    def mlp():
+        net.dynamic(torch.relu(net.static.linear(features))).sum().backward()
+
+    def step(replay):
+        loss = ((net(x) - y) ** 2).mean()
+        if replay:
+            loss = loss + 2 * ((net(x) - y) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+
+    out = {"lstm_forward_backward": timed(lstm), "mlp_forward_backward": timed(mlp)}
+    step(False)
+    out["adam_step"] = timed(optimizer.step)
+    out["step"], out["step_with_replay"] = timed(lambda: step(False)), timed(lambda: step(True))
+    return out
+
+
 def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
-          compare_plain: bool = False, seed: int = 0, methods=("all",)) -> dict:
-    """Run the timings; return them as a dict (seconds, unless a key says otherwise)."""
+          compare_plain: bool = False, seed: int = 0, methods=("all",), smoke: bool = False) -> dict:
+    """Run the timings; return them as a dict (seconds, unless a key says otherwise).
+
+    ``smoke``: tiny epoch counts (for tests; the figures then mean nothing).
+    """
     configure_torch()
     study = load_study(data_dir)
     ensure_base(study)
-    config = TrainingConfig()
+    config = TrainingConfig().smoke() if smoke else TrainingConfig()
     tasks = Task.from_study(study, config.max_samples)
     names = resolve(methods)
     start = time.perf_counter()
@@ -70,6 +122,8 @@ def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
     live = inference_benchmark(base)  # per-sample, state carried on: what `live` does per frame
     out["live_inference_khz"], out["live_inference_p99_us"] = live["rate_khz"], live["p99_us"]
     _say(f"live inference: {live['rate_khz']} kHz per sample (p99 {live['p99_us']} us)")
+    out["whole_network_step_ms"] = step_breakdown_ms(base)
+    _say(f"whole-network step (ms): {out['whole_network_step_ms']}")
     shared = SharedModels(tasks, config, TrialSeeds(seed, 0), base=base)
     for name in names:
         method = get_method(name)
@@ -93,12 +147,13 @@ def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
         run_grid(tasks, GridConfig(methods=names, trials=trials, workers=workers, seed=seed, training=config),
                  progress=_say)
         out["full_grid_s"] = round(time.perf_counter() - start, 1)
-    out.update({"trials": trials, "workers": workers, "tasks": len(tasks), "peak_rss_mb": peak_rss_mb()})
+    out.update({"trials": trials, "workers": workers, "tasks": len(tasks), "smoke": smoke,
+                "peak_rss_mb": peak_rss_mb()})
     return out
 
 
 def main(args) -> int:
     result = bench(args.data, args.trials, args.workers, not args.no_grid, args.compare_plain, args.seed,
-                   args.methods)
+                   args.methods, args.smoke)
     print(json.dumps(result) if args.json else "\n".join(f"{k}: {v}" for k, v in result.items()))
     return 0

@@ -147,3 +147,14 @@ def test_hysteresis_notebook_analyses_a_recorded_study(recorded_study, tmp_path)
     subprocess.run([sys.executable, "-m", "driftlib", "reproduce", "--only", "20", "--data",
                     str(recorded_study), "--out", str(tmp_path / "report")], check=True, cwd=ROOT)
     assert (tmp_path / "report" / "tables" / "hysteresis.csv").read_text().count("\n") == 3
+
+
+def test_recorder_live_and_camera_do_not_depend_on_the_emulation():
+    """The emulated board and camera plug in as a port and a video source; nothing imports them."""
+    import ast
+
+    for module in ("recorder", "live", "camera", "serial_reader", "clock", "saved_model"):
+        tree = ast.parse((ROOT / "driftlib" / f"{module}.py").read_text())
+        imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
+        imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+        assert not any("emulator" in name for name in imported), module

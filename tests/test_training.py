@@ -21,7 +21,7 @@ def tasks():
 
 
 @pytest.mark.parametrize("variant", ["paper", "authors"])
-@pytest.mark.parametrize("method", ["tl", "rr_no_adaptive", "cl"])
+@pytest.mark.parametrize("method", ["tl", "rr_no_adaptive", "cl", "joint"])
 def test_fast_engine_equals_plain_loop(tasks, method, variant):
     results = {}
     for engine in ("plain", "fast"):

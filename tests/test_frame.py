@@ -124,7 +124,7 @@ def _flip(frame: bytes, positions) -> bytes:
 
 
 def test_two_flips_of_one_bit_column_are_rejected():
-    """Frame version 1's XOR passed all 143 such corruptions of this frame; the CRC none."""
+    """Frame version 1's XOR let 367 of these 1128 corruptions through (the rest broke a digit); the CRC none."""
     frame = encode_frame(12, 400000, 2051, 1203)
     end = frame.index(b"*")
     passed = total = 0

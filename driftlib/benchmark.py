@@ -156,13 +156,12 @@ class GridProgress:
     """How far a grid is: method runs and tasks done per trial, elapsed and remaining time.
 
     ``trials`` counts the jobs (a grid's trials; a sweep's every study x
-    configuration x seed x trial), each reported under its number.
-
-    The trials report each finished method run (:meth:`method_done`); one
-    line is said per run, e.g. ``grid 7/20 runs (63/180 tasks) | trials done
-    1/5, running 1 at 3/4 | cl of trial 1 took 40 s | 2.0 min, about 3.7 min
-    left``. The estimate assumes
-    the remaining runs take as long as the finished ones did on average.
+    configuration x seed x trial), each reported under its number. The
+    trials report each finished method run (:meth:`method_done`); one line
+    is said per run, e.g. ``grid 7/20 runs (63/180 tasks) | trials done
+    1/5, running 1 at 3/4 | cl of trial 1 took 40 s | 2.0 min, about 3.7
+    min left``. The estimate assumes the remaining runs take as long as the
+    finished ones did on average.
     """
 
     def __init__(self, trials: int, methods: int, tasks: int, say=stderr_line, clock=time.monotonic):

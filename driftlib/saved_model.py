@@ -230,10 +230,14 @@ def fit_model(study, method: str, config: TrainingConfig = TrainingConfig(), see
     """Train ``method`` over the study's tasks (trial 0 of ``seed``); the final model, not yet saved.
 
     The model's ``fit_rmse_deg`` attribute holds its RMSE (deg) on every
-    task's test recording after the last task.
+    task's test recording after the last task. Torch runs as in a grid's
+    trials (one thread, denormals flushed: :func:`driftlib.benchmark.configure_torch`),
+    so the model is trial 0 of a grid with the same seed, number for number.
     """
+    from .benchmark import configure_torch
     from .hysteresis import ensure_base
 
+    configure_torch()
     ensure_base(study)
     tasks = Task.from_study(study, config.max_samples)
     result = run_method(method, tasks, config, seed, progress=progress)

@@ -232,6 +232,8 @@ class LiveSession:
     def _start_collecting(self, t, why):
         if self.camera is None or not self.config.adapt or self._collect is not None or self._thread:
             return ""
+        if not self.model.can_learn:
+            return self._event(t, f"{why}: {self.model.method} does not adapt to new sessions; kept the model")
         self._collect = []
         return self._event(t, f"{why}: collecting {self._session_samples()} labelled samples to adapt")
 
@@ -243,10 +245,13 @@ class LiveSession:
     def _adapt_in_background(self, t, voltage, angle):
         def work():
             start = time.perf_counter()
-            candidate = copy.deepcopy(self.model)
-            trained = candidate.learn(voltage, angle, experiment=f"live@{t:.0f}s")
+            try:
+                candidate = copy.deepcopy(self.model)
+                outcome = candidate.learn(voltage, angle, experiment=f"live@{t:.0f}s")
+            except Exception as err:  # reported on the stream; the stream itself goes on
+                candidate, outcome = None, f"{type(err).__name__}: {err}"
             with self._lock:
-                self._adapted = (candidate, trained, time.perf_counter() - start)
+                self._adapted = (candidate, outcome, time.perf_counter() - start)
 
         self._thread = threading.Thread(target=work, daemon=True, name="driftlib-adapt")
         self._thread.start()
@@ -259,6 +264,8 @@ class LiveSession:
             return ""
         candidate, trained, seconds = ready
         self._thread = None
+        if candidate is None:
+            return self._event(t, f"adaptation failed ({trained}); kept the model")
         if not trained:
             return self._event(t, f"the model's gate found the new session known; kept the model ({seconds:.1f} s)")
         self.model = candidate

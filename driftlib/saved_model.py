@@ -89,6 +89,14 @@ class SavedModel:
         """Angle (deg) of a whole recording, evaluated as one sequence from a zero state."""
         return predict(self.net, voltage_v)
 
+    @property
+    def can_learn(self) -> bool:
+        """Whether the method goes on learning session by session (the baseline does not)."""
+        from .methods import get_method
+        from .methods.base import ContinualMethod
+
+        return isinstance(get_method(self.method), ContinualMethod)
+
     def learn(self, voltage_v, angle_deg, experiment: str = "live") -> bool:
         """Go on learning from one more labelled session, as the method did during ``fit``.
 

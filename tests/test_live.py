@@ -102,3 +102,13 @@ def test_live_command_runs_emulated_and_prints_its_rate(model_dir, tmp_path):
     for args, words in ((["--model", str(tmp_path)], "no model.json"), (["--model", str(model_dir)], "--port URL or --emulate")):
         bad = subprocess.run([sys.executable, "-m", "driftlib", "live", *args], cwd=ROOT, capture_output=True, text=True)
         assert bad.returncode in (1, 2) and words in bad.stderr and bad.stderr.count("\n") == 1
+
+
+def test_a_model_that_does_not_adapt_says_so_and_the_stream_goes_on(small_study, tmp_path):
+    model = fit_model(load_study(small_study), "baseline", SMOKE, seed=0)
+    study = load_study(small_study)
+    recording, restarts_at = join_recordings([study.test[e] for e in study.tasks()[:2]])
+    summary, out = _live(model, recording, tmp_path, restarts_at=restarts_at, camera=True,
+                         seconds=len(recording) / 30.0 - 0.5)
+    events = " | ".join(e for _, e in summary["events"])
+    assert "baseline does not adapt to new sessions" in events and len(out) == summary["samples"]

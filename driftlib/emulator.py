@@ -82,13 +82,15 @@ class EmulatedDue:
             frame = encode_frame(int(self.seq[i]), int(self.t_us[i]), int(self.a0[i]), int(self.a1[i]))
             yield self.banner() + frame if i in restarts else frame
 
-    def serve_pty(self, speed: float = 1.0, start_delay_s: float = 0.5) -> str:
+    def serve_pty(self, speed: float = 1.0, start_delay_s: float = 0.5, linger_s: float = 60.0) -> str:
         """Stream over a new pseudo-terminal at ``speed`` x real time; return its device path.
 
         Like the real board, which reboots when the host opens its port and
         then prints its banner, streaming starts ``start_delay_s`` after the
         call, so a reader opened meanwhile sees the banner (pyserial empties
-        the input buffer when it opens a port).
+        the input buffer when it opens a port). After the last frame the port
+        stays open until :meth:`stop` (at most ``linger_s``), so a slow reader
+        loses nothing that was sent.
         """
         import tty
 
@@ -111,8 +113,10 @@ class EmulatedDue:
                     if delay > 0:
                         time.sleep(delay)
                     os.write(master, line)
-                # Leave the port open a moment so the reader drains it, then hang up.
-                self._stop.wait(1.0)
+                # Keep the port open until stop() (at most linger_s): a reader slower
+                # than the stream (a camera to track, a loaded machine) still
+                # drains what is buffered; closing the pty would throw it away.
+                self._stop.wait(linger_s)
             finally:
                 os.close(master)
                 os.close(slave)

@@ -57,6 +57,26 @@ def _study_folder(text):
     return path
 
 
+def _methods(text):
+    """An argparse type: 'all' or comma-separated registered method names -> a tuple of names."""
+    from .methods import resolve
+
+    try:
+        return resolve(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _method(text):
+    """An argparse type: one registered method name."""
+    from .methods import get_method
+
+    try:
+        return get_method(text).name
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def _prepare_out(out: Path, overwrite: bool, command: str) -> None:
     """Refuse a non-empty study folder unless ``overwrite``; then empty it of study files only."""
     if out.exists() and not out.is_dir():
@@ -98,19 +118,13 @@ def _reproduce(args) -> int:
               "pip install 'driftlib[workbook]' (or use the checkout's make reproduce)", file=sys.stderr)
         return 2
 
-    from .methods import resolve
     from .reproduce import ReproduceConfig, reproduce
 
     if args.data is not None and not args.data.is_dir():
         print(f"reproduce: --data {args.data} is not a folder; expected a study folder", file=sys.stderr)
         return 2
-    try:
-        methods = resolve(args.methods)
-    except ValueError as err:
-        print(f"reproduce: --methods: {err}", file=sys.stderr)
-        return 2
     config = ReproduceConfig(seed=args.seed, smoke=args.smoke, trials=args.trials,
-                             out_dir=args.out, only=tuple(args.only or ()), methods=methods,
+                             out_dir=args.out, only=tuple(args.only or ()), methods=args.methods,
                              **({"data_dir": args.data} if args.data else {}),
                              **({"public_data_dir": args.public_data} if args.public_data else {}),
                              cluster=args.cluster)
@@ -174,16 +188,10 @@ def _import(args) -> int:
 
 
 def _fit(args) -> int:
-    from .methods import get_method
     from .saved_model import fit_model
     from .strategies import run_config
     from .study import load_study
 
-    try:
-        get_method(args.method)
-    except ValueError as err:
-        print(f"fit: --method: {err}", file=sys.stderr)
-        return 2
     out = Path(args.out)
     if out.exists() and not args.overwrite:  # before minutes of training
         print(f"fit: {out} already exists; pass --overwrite to replace the model in it", file=sys.stderr)
@@ -230,7 +238,7 @@ def _live(args) -> int:
                 return 2
             camera = rig.camera
         elif args.camera is not None:
-            camera = VideoSource(int(args.camera) if args.camera.isdigit() else args.camera)
+            camera = VideoSource(args.camera)  # a digit string is a camera index
         summary, _ = run_live(model, rig.port if rig else args.port, args.out, LiveConfig(seconds=args.seconds),
                               camera=camera, baud=args.baud, set_rate=rig is None, overwrite=args.overwrite)
     except KeyboardInterrupt:
@@ -274,13 +282,7 @@ def _sweep(args) -> int:
 
 def _bench(args) -> int:
     from .bench import main as bench_main
-    from .methods import resolve
 
-    try:
-        resolve(args.methods)
-    except ValueError as err:
-        print(f"bench: --methods: {err}", file=sys.stderr)
-        return 2
     return bench_main(args)
 
 
@@ -318,7 +320,7 @@ def main(argv=None) -> int:
     rep.add_argument("--trials", type=POSITIVE_INT, default=5)
     rep.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
     rep.add_argument("--only", nargs="*", help="notebook prefixes to run, e.g. 20 50")
-    rep.add_argument("--methods", default="all",
+    rep.add_argument("--methods", type=_methods, default="all",
                      help="methods of the benchmark and comparison notebooks: 'all' (default) or "
                           "comma-separated registered names")
     rep.add_argument("--public-data", type=Path, default=None,
@@ -340,7 +342,7 @@ def main(argv=None) -> int:
     bench.add_argument("--no-grid", action="store_true", help="skip the full grid (minutes)")
     bench.add_argument("--compare-plain", action="store_true",
                        help="also time each method's first adaptive task with the plain PyTorch loop")
-    bench.add_argument("--methods", default="all", help="'all' (default) or comma-separated registered names")
+    bench.add_argument("--methods", type=_methods, default="all", help="'all' (default) or comma-separated registered names")
     bench.add_argument("--smoke", action="store_true", help="tiny epochs, for tests (the timings mean nothing)")
     bench.set_defaults(func=_bench)
 
@@ -350,7 +352,7 @@ def main(argv=None) -> int:
     sw.add_argument("--set", action="append", default=[], metavar="NAME[:key=value,...]",
                     help="a named training setting, e.g. short:adapt_epochs=200,static_epochs=20 "
                          "(repeatable; default: the paper's settings)")
-    sw.add_argument("--methods", default="all", help="'all' (default) or comma-separated registered names")
+    sw.add_argument("--methods", type=_methods, default="all", help="'all' (default) or comma-separated registered names")
     sw.add_argument("--trials", type=POSITIVE_INT, default=1)
     sw.add_argument("--workers", type=POSITIVE_INT, default=2, help="local processes (without --cluster)")
     sw.add_argument("--cluster", default=None, help="address of a running Dask distributed scheduler")
@@ -361,7 +363,7 @@ def main(argv=None) -> int:
 
     fit = sub.add_parser("fit", help="train a method over a study's sessions and save the final model")
     fit.add_argument("--data", type=_study_folder, required=True, help="study folder")
-    fit.add_argument("--method", required=True, help="a registered method that trains a network (e.g. cl)")
+    fit.add_argument("--method", type=_method, required=True, help="a registered method that trains a network (e.g. cl)")
     fit.add_argument("--out", type=Path, required=True, help="model folder to write")
     fit.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     fit.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")

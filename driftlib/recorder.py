@@ -283,7 +283,7 @@ def record_session(out, seconds: float, port: str, camera, rate_hz: float = 30.0
         source, camera_name = camera, type(camera).__name__
     else:
         camera_name = str(camera)
-        source = VideoSource(int(camera_name) if camera_name.isdigit() else camera_name)
+        source = VideoSource(camera_name)  # a digit string is a camera index
     try:
         reader = SerialReader(SerialConfig(url=port, baudrate=baud))
         reader.open()

@@ -11,7 +11,11 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import pandas as pd
 
-__all__ = ["save", "plot_voltage", "plot_signal_distribution", "plot_loop_areas", "plot_loops", "plot_live_session"]
+__all__ = ["save", "plot_voltage", "plot_signal_distribution", "plot_loop_areas", "plot_loops", "plot_live_session",
+           "plot_shape_comparison"]
+
+#: The authors' published figures that :func:`plot_shape_comparison` puts beside a study.
+AUTHOR_FIGURES = ("fig_hysteresis_loops_all_experiments.png", "fig_sensor_voltage_all_experiments.png")
 
 
 def save(fig, path: str | Path | None):
@@ -72,6 +76,43 @@ def plot_loops(recordings: dict[str, pd.DataFrame], path=None, ncols: int = 5):
         ax.set_ylabel("bending angle (deg)")
     for ax in axes[-1, :]:
         ax.set_xlabel("sensor voltage (V)")
+    fig.tight_layout()
+    return save(fig, path)
+
+
+def plot_shape_comparison(recordings: dict[str, pd.DataFrame], reference_dir=None, path=None,
+                          experiments: int = 4):
+    """A study's loops and voltage traces above the authors' published figures.
+
+    The top row draws the loops of the first ``experiments`` recordings
+    (angle against voltage, as the authors plot them) and every voltage trace
+    overlaid; the bottom row shows the authors' loop and voltage figures from
+    ``reference_dir`` when they are there, so shapes can be compared by eye.
+    """
+    ids = list(recordings)[:experiments]
+    refs = [Path(reference_dir) / name for name in AUTHOR_FIGURES] if reference_dir else []
+    refs = [r for r in refs if r.is_file()]
+    nrows = 2 if refs else 1
+    fig = plt.figure(figsize=(4.0 * (len(ids) + 2), 3.6 + 5.8 * (nrows - 1)))
+    grid = fig.add_gridspec(nrows, len(ids) + 2, height_ratios=[1.0, 1.6][:nrows])
+    for k, exp_id in enumerate(ids):
+        ax = fig.add_subplot(grid[0, k])
+        df = recordings[exp_id]
+        ax.plot(df["voltage_v"], df["angle_deg"], lw=0.7, color="slategray")
+        ax.set(title=f"twin: experiment {exp_id}", xlabel="sensor voltage (V)",
+               ylabel="bending angle (deg)" if k == 0 else None)
+    ax = fig.add_subplot(grid[0, len(ids):])
+    for exp_id, df in recordings.items():
+        ax.plot(df["voltage_v"].to_numpy(), lw=0.8, label=f"exp {exp_id}")
+    ax.set(title="twin: sensor voltage", xlabel="sample", ylabel="sensor voltage (V)")
+    ax.legend(ncol=3, fontsize=6)
+    if refs:
+        spans = [grid[1, :len(ids)], grid[1, len(ids):]]
+        for span, ref in zip(spans, refs):
+            ax = fig.add_subplot(span)
+            ax.imshow(plt.imread(ref))
+            ax.set_title(f"authors: {ref.name}", fontsize=9)
+            ax.axis("off")
     fig.tight_layout()
     return save(fig, path)
 

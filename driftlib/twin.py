@@ -5,36 +5,53 @@ authors' recordings are not public, so the default study is simulated.
 Each stage is a small, documented physical model:
 
 1. **Pressure programme** - inflation pulses whose peak heights follow a
-   staircase (rising, falling, paired or irregular), one every 4.6-6.8 s.
-   The training and test recordings of an experiment run the same
-   programme (as an operator would), each from its own starting pulse.
+   staircase (rising, falling, paired or irregular). The operator sets one
+   of two pulse periods (~145 or ~195 samples at 30 Hz, as in the authors'
+   recordings); the regulator ramps the pressure up linearly and the valve
+   vents it in a shorter ramp, then the finger rests at 0 bar. The training
+   and test recordings of an experiment run the same programme (as an
+   operator would), each from its own starting pulse.
 2. **Actuator** - a saturating pressure-to-bending map,
-   ``theta_eq = theta_sat * tanh(p / p_sat)``. The wire sits on the
-   strain-limiting layer and sees this bending at once; the tip follows it
-   through a first-order viscoelastic lag and a rate-independent material
-   hysteresis (a Prandtl-Ishlinskii sum of play operators).
+   ``theta_eq = theta_sat * tanh(p / p_sat)``, nearly linear up to ~110 deg.
+   The wire sits on the strain-limiting layer and sees this bending at once;
+   the tip follows it through a viscoelastic lag that is short while the
+   chambers drive it (loading) and several times longer when they vent,
+   since only the silicone's elastic recovery brings the finger back
+   (release). Then a rate-independent material hysteresis (a
+   Prandtl-Ishlinskii sum of play operators). The slow release is what makes
+   the loops wide up to their top: the voltage falls as soon as the chambers
+   vent, while the tip is still bent (the authors' loops reach ~0 V at
+   12-43 deg on the way down), and it turns the venting ramp into an angle
+   pulse as long as its rise (symmetric triangles).
 3. **Piezo wire + voltage follower** - the wire's charge is proportional to
-   its strain (which saturates as the wire slips in its channel); the
-   follower sees it through the element's capacitance and the finite input
-   resistance, a leaky integrator of the strain rate::
+   its strain, which softens slowly with the bending (``tanh`` over a
+   ~100 deg scale: 4-5 mV/deg above 50 deg against 6-7 below, not a
+   saturation); the follower sees it through the element's capacitance and
+   the finite input resistance, a leaky integrator of the strain rate::
 
        dV/dt = S * d(eps)/dt - V / tau_leak
 
-   The silicone holding the wire is viscoelastic, so the wire's strain
-   runs ahead of the bending while loading and dips below zero after a fast
-   release (a standard-linear-solid retardation). Both make the voltage lead
-   the angle: it undershoots after each release and the angle-voltage loops
-   run counter-clockwise. (A leak time constant of a few seconds alone would
-   also undershoot, but would pull the baseline far below zero within one
-   53 s recording, which the real recordings do not show.)
-4. **Electronics** - op-amp offset, bias-current drift (a linear ramp),
+   with a leak of 10-50 minutes (a high-impedance follower), so the baseline
+   barely moves within a 53 s recording. The silicone holding the wire is
+   viscoelastic: the wire is stretched a little ahead of the bending while
+   loading and pushed into compression by a fast release, relaxing with the
+   silicone's retardation time. How strongly it couples is drawn per restart
+   (how the wire sits in its channel), so some experiments undershoot to
+   about -0.05 V after large pulses and others hardly at all.
+4. **Electronics** - the resting voltage after power-up (op-amp offset
+   plus the charge left on the wire), bias-current drift (a linear ramp),
    a slow random walk, white noise and a 12-bit ADC over 3.3 V.
 5. **Camera** - two tip markers with pixel noise, the angle by Eq. 1
    against the nominal rest vector, so a shifted rest pose reads as a
    resting-angle offset.
 6. **Restart** - every experiment redraws offset, sensitivity, leakage
-   time constant, hysteresis width, drift rate and rest-angle offset from
-   the ranges in :class:`RestartRanges`.
+   time constant, play width, release lag, silicone coupling, drift rate and
+   rest pose from the ranges in :class:`RestartRanges`. About one restart in
+   four seats the finger pre-bent (rest at 6.5-9 deg); its wire is then
+   pre-tensioned, with narrower play, a quicker release and a little more
+   charge per degree. This is our reading of the authors' figures (their two
+   experiments resting at ~8 deg, the base and Exp5, have the two smallest
+   loop areas of nine and the steepest loading branches), not a measured law.
 
 Example
 -------
@@ -64,9 +81,12 @@ __all__ = ["ProgrammeConfig", "ActuatorConfig", "PiezoConfig", "ElectronicsConfi
 class ProgrammeConfig:
     """Inflation pulses with staircase peak heights (what the operator programmed)."""
 
-    pulse_period_s: tuple = (4.6, 6.8)     # one pulse every ~140-200 samples at 30 Hz
-    rise_fraction: float = 0.45            # part of a period spent inflating
-    fall_fraction: float = 0.35            # part spent deflating; the rest is at 0 bar
+    pulse_periods_s: tuple = (5.0, 6.5)    # the operator's two settings: ~150 or ~195 samples at 30 Hz
+    period_probabilities: tuple = (0.67, 0.33)  # 6 of the authors' 9 experiments ran the shorter one
+    period_jitter_s: float = 0.08          # rms deviation from the setting (a hand-set timer)
+    rise_fraction: float = 0.50            # part of a period spent inflating (a linear ramp)
+    fall_fraction: float = 0.26            # part spent venting; the rest is at 0 bar
+
     peak_min_deg: tuple = (8.0, 12.0)      # lowest step of a staircase
     peak_max_deg: tuple = (50.0, 112.0)    # highest step aimed at (the paper shows 47-111 deg)
     steps: tuple = (4, 6)                  # staircase levels before it repeats
@@ -77,9 +97,9 @@ class ProgrammeConfig:
 class ActuatorConfig:
     """Pneunet bending actuator (DragonSkin 30A, PET strain-limiting layer)."""
 
-    saturation_angle_deg: float = 150.0    # bending the chambers approach at high pressure
-    saturation_pressure_bar: float = 0.9   # pressure scale of the tanh map
-    viscoelastic_lag_s: float = 0.20       # tip relaxation time behind the wire's strain
+    saturation_angle_deg: float = 220.0    # bending the chambers approach at high pressure
+    saturation_pressure_bar: float = 1.3   # pressure scale of the tanh map
+    loading_lag_s: float = 0.38            # tip behind the chambers while the pressure drives it
     hysteresis_operators: int = 8          # play operators in the Prandtl-Ishlinskii sum
 
 
@@ -87,8 +107,7 @@ class ActuatorConfig:
 class PiezoConfig:
     """Piezo wire (Piezola) behind a voltage follower."""
 
-    strain_saturation_deg: float = 50.0    # bending at which the wire's strain response flattens
-    silicone_coupling: float = 0.28        # how far the wire's strain overshoots the bending rate
+    strain_saturation_deg: float = 100.0   # bending scale of the wire's slow strain softening
     silicone_retardation_s: float = 0.8    # retardation time of the silicone around the wire
 
 
@@ -117,14 +136,23 @@ class CameraConfig:
 class RestartRanges:
     """Uniform ranges from which each restart of the rig draws its state."""
 
-    offset_v: tuple = (-0.008, 0.008)              # op-amp offset after power-up
-    sensitivity_v_per_deg: tuple = (0.0085, 0.0115)  # piezo charge / capacitance, per deg
-    leak_time_constant_s: tuple = (120.0, 400.0)    # R_in * C of the follower input
-    hysteresis_width_deg: tuple = (2.0, 5.5)       # largest play width of the tip
+    offset_v: tuple = (-0.005, 0.018)              # resting voltage after power-up (op-amp offset
+                                                   # plus the charge left on the wire)
+    sensitivity_v_per_deg: tuple = (0.0063, 0.0071)  # piezo charge / capacitance, per deg of strain
+    leak_time_constant_s: tuple = (600.0, 3000.0)   # R_in * C of the follower input
+    hysteresis_width_deg: tuple = (1.0, 4.0)       # largest play width of the tip
+    release_lag_s: tuple = (0.45, 0.75)            # tip's relaxation time when the chambers vent
+    silicone_coupling: tuple = (0.0, 0.25)         # how far the wire's strain overshoots the bending
     drift_rate_v_per_s: tuple = (-1.2e-4, 1.2e-4)  # bias-current drift
-    rest_offset_deg: tuple = (0.0, 2.5)            # resting-pose shift, most restarts
-    shifted_rest_offset_deg: tuple = (5.0, 8.0)    # ... and for a restart that seats it badly
-    shifted_rest_probability: float = 0.2
+    rest_offset_deg: tuple = (0.0, 1.5)            # resting-pose shift, most restarts
+    shifted_rest_offset_deg: tuple = (6.5, 9.0)    # ... and for a restart that seats it pre-bent
+    shifted_rest_probability: float = 0.25
+    # A finger seated pre-bent holds its wire pre-tensioned: no slack in the
+    # wire's channel, so narrower play, a quicker release and more charge per
+    # degree (the authors' two experiments resting at ~8 deg have the two
+    # smallest loop areas of nine, and the steeper loading branches).
+    pretension_hysteresis_factor: float = 0.35
+    pretension_sensitivity_gain: float = 1.1
 
 
 @dataclass(frozen=True)
@@ -157,6 +185,8 @@ class Restart:
     sensitivity_v_per_deg: float
     leak_time_constant_s: float
     hysteresis_width_deg: float
+    release_lag_s: float
+    silicone_coupling: float
     drift_rate_v_per_s: float
     rest_offset_deg: float
 
@@ -170,11 +200,14 @@ def draw_restart(config: TwinConfig, seed) -> Restart:
     rng = np.random.default_rng(seed)
     r = config.restart
     shifted = rng.random() < r.shifted_rest_probability
+    slack = r.pretension_hysteresis_factor if shifted else 1.0
     return Restart(
         offset_v=_uniform(rng, r.offset_v),
-        sensitivity_v_per_deg=_uniform(rng, r.sensitivity_v_per_deg),
+        sensitivity_v_per_deg=(r.pretension_sensitivity_gain if shifted else 1.0) * _uniform(rng, r.sensitivity_v_per_deg),
         leak_time_constant_s=_uniform(rng, r.leak_time_constant_s),
-        hysteresis_width_deg=_uniform(rng, r.hysteresis_width_deg),
+        hysteresis_width_deg=slack * _uniform(rng, r.hysteresis_width_deg),
+        release_lag_s=slack * _uniform(rng, r.release_lag_s),
+        silicone_coupling=_uniform(rng, r.silicone_coupling),
         drift_rate_v_per_s=_uniform(rng, r.drift_rate_v_per_s),
         rest_offset_deg=_uniform(rng, r.shifted_rest_offset_deg if shifted else r.rest_offset_deg),
     )
@@ -205,7 +238,8 @@ def draw_programme(config: TwinConfig, seed) -> Programme:
     """A staircase programme: rising, falling, paired (each level twice) or irregular."""
     rng = np.random.default_rng(seed)
     cfg = config.programme
-    period_s = _uniform(rng, cfg.pulse_period_s)
+    setting = rng.choice(len(cfg.pulse_periods_s), p=np.asarray(cfg.period_probabilities) / sum(cfg.period_probabilities))
+    period_s = float(cfg.pulse_periods_s[setting] + rng.normal(0.0, cfg.period_jitter_s))
     n_pulses = int(np.ceil(config.n_samples / config.sample_rate_hz / period_s))
     low, high = _uniform(rng, cfg.peak_min_deg), _uniform(rng, cfg.peak_max_deg)
     steps = int(rng.integers(cfg.steps[0], cfg.steps[1] + 1))
@@ -238,10 +272,9 @@ def pressure_programme(config: TwinConfig, programme: Programme) -> tuple[np.nda
     phase = (t / period_s) % 1.0
     cycle = np.minimum((t / period_s).astype(int), n_pulses - 1)
     rise, fall = cfg.rise_fraction, cfg.fall_fraction
-    # Raised-cosine ramps: a valve opening and closing smoothly.
-    shape = np.where(phase < rise, 0.5 - 0.5 * np.cos(np.pi * phase / rise),
-                     np.where(phase < rise + fall,
-                              0.5 + 0.5 * np.cos(np.pi * (phase - rise) / fall), 0.0))
+    # The regulator ramps the pressure up linearly; the valve then vents it in a shorter ramp.
+    shape = np.where(phase < rise, phase / rise,
+                     np.where(phase < rise + fall, 1.0 - (phase - rise) / fall, 0.0))
     return peaks_bar[cycle] * shape, peaks_deg
 
 
@@ -251,6 +284,21 @@ def _first_order_lag(x: np.ndarray, tau_s: float, dt_s: float) -> np.ndarray:
     acc = x[0]
     for i, xi in enumerate(x):
         acc += alpha * (xi - acc)
+        y[i] = acc
+    return y
+
+
+def _loading_release_lag(x: np.ndarray, loading_s: float, release_s: float, dt_s: float) -> np.ndarray:
+    """First-order lag that is quicker while ``x`` pushes the output up than when it lets it go.
+
+    Inflating, the chambers drive the finger; venting, only the silicone's
+    elastic recovery brings it back, slowed by its viscosity.
+    """
+    up, down = 1.0 - np.exp(-dt_s / loading_s), 1.0 - np.exp(-dt_s / release_s)
+    y = np.empty_like(x)
+    acc = x[0]
+    for i, xi in enumerate(x):
+        acc += (up if xi > acc else down) * (xi - acc)
         y[i] = acc
     return y
 
@@ -287,9 +335,9 @@ def simulate_recording(restart: Restart, config: TwinConfig, rng_seed,
     pressure_bar = _first_order_lag(command_bar, 0.08, dt)
     bending_deg = act.saturation_angle_deg * np.tanh(pressure_bar / act.saturation_pressure_bar)
 
-    # Tip: viscoelastic lag, then rate-independent hysteresis, then the rest pose.
-    tip_deg = _prandtl_ishlinskii(_first_order_lag(bending_deg, act.viscoelastic_lag_s, dt),
-                                  restart.hysteresis_width_deg, act.hysteresis_operators)
+    # Tip: viscoelastic lag (slower on release), then rate-independent hysteresis, then the rest pose.
+    lagged_deg = _loading_release_lag(bending_deg, act.loading_lag_s, restart.release_lag_s, dt)
+    tip_deg = _prandtl_ishlinskii(lagged_deg, restart.hysteresis_width_deg, act.hysteresis_operators)
     true_angle_deg = tip_deg + restart.rest_offset_deg
 
     # Piezo: leaky integrator of the strain rate, discretised exactly for a
@@ -299,7 +347,7 @@ def simulate_recording(restart: Restart, config: TwinConfig, rng_seed,
     # The wire is held by viscoelastic silicone: it is stretched ahead of the
     # bending while loading and pushed into compression by a fast release,
     # relaxing with the silicone's retardation time (the undershoot).
-    strain_deg = strain_deg + pz.silicone_coupling * (
+    strain_deg = strain_deg + restart.silicone_coupling * (
         strain_deg - _first_order_lag(strain_deg, pz.silicone_retardation_s, dt))
     d_strain = np.diff(strain_deg, prepend=strain_deg[0])
     tau = restart.leak_time_constant_s

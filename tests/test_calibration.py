@@ -1,8 +1,12 @@
 """The twin must stay inside the published ranges for seeds nobody tuned on."""
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
 import pytest
 
 from driftlib import calibration
-from driftlib.twin import TwinConfig, simulate_study
+from driftlib.twin import PiezoConfig, TwinConfig, simulate_study
 from tests.conftest import SHARED
 
 REFERENCE = SHARED / "reference"
@@ -42,3 +46,85 @@ def test_twin_programme_matches_the_digitised_fig5():
 def test_reference_check_reports_skip_reason_when_absent(tmp_path):
     with pytest.raises(FileNotFoundError):
         calibration.reference_statistics(tmp_path)
+
+
+# --- shape targets ---------------------------------------------------------
+
+
+def _triangles(rise=55, fall=55, rest=25, heights=(20, 40, 60, 80, 40, 20), lead_v=0.0):
+    """Angle pulses of known shape; voltage proportional to a shifted copy of the angle."""
+    angle = np.concatenate([np.concatenate([np.linspace(0, h, rise, endpoint=False),
+                                            np.linspace(h, 0, fall, endpoint=False), np.zeros(rest)])
+                            for h in heights]) + 1.0
+    voltage = 0.006 * (angle - 1.0) + lead_v
+    return pd.DataFrame({"angle_deg": angle, "voltage_v": voltage})
+
+
+def test_pulse_shapes_measure_known_triangles():
+    shapes = calibration.pulse_shapes(_triangles(rise=60, fall=40, rest=30))
+    assert len(shapes) == 4  # the first and last pulses are cut by the record's ends
+    assert np.allclose(shapes.rise_samples, 0.8 * 60, atol=1.5)
+    assert np.allclose(shapes.fall_samples, 0.8 * 40, atol=1.5)
+    # Voltage a function of the angle: no loop, no lead, and the release at rest.
+    assert np.allclose(shapes[["width_25", "width_50", "width_75"]], 0.0, atol=0.01)
+    assert (shapes.lead_at_peak_samples == 0).all()
+    assert (shapes.release_deg < 2.5).all()
+
+
+def test_shape_statistics_see_a_saturating_wire():
+    frame = _triangles(heights=(20, 40, 60, 80, 100, 110, 40, 20))
+    linear = calibration.shape_statistics(frame)
+    assert 0.95 < linear["slope_ratio"] < 1.05
+    frame["voltage_v"] = 0.3 * np.tanh(frame["voltage_v"] / 0.3)
+    assert calibration.shape_statistics(frame)["slope_ratio"] < 0.8
+
+
+def test_the_old_saturating_wire_misses_the_slope_target():
+    """The statistic catches the first calibration's wire, which flattened above 50 deg."""
+    config = replace(TwinConfig(), piezo=PiezoConfig(strain_saturation_deg=50.0))
+    meta, train, _ = simulate_study(config, seed=0)
+    assert any(m.startswith("slope_ratio") for m in calibration.shape_misses(train, meta.base))
+
+
+def test_shape_table_has_every_target_and_the_published_value():
+    meta, train, _ = simulate_study(TwinConfig(), seed=0)
+    table = calibration.shape_table(train, meta.base)
+    assert list(table.statistic) == [t.summary for t in calibration.SHAPE_TARGETS]
+    assert table.published.str.len().gt(0).all()
+    assert table.study.notna().all()
+
+
+FRESH_SEEDS = (101, 202, 303, 404)  # chosen before the second calibration; never tuned on one by one
+
+
+def _shape_misses(seed):
+    meta, train, test = simulate_study(TwinConfig(), seed=seed)
+    out = []
+    for split, recordings in (("train", train), ("test", test)):
+        table = calibration.shape_table(recordings, meta.base)
+        out += [(split, s) for s in table.statistic[~table.met] if s not in calibration.SPREAD_TARGETS]
+    return out
+
+
+def test_default_study_meets_every_shape_target():
+    assert _shape_misses(0) == []
+
+
+@pytest.mark.parametrize("seed", FRESH_SEEDS)
+def test_fresh_seeds_miss_at_most_three_shape_targets(seed):
+    misses = _shape_misses(seed)
+    assert sum(split == "train" for split, _ in misses) <= 3, misses
+    assert sum(split == "test" for split, _ in misses) <= 3, misses
+
+
+def test_shape_targets_hold_for_most_of_forty_seeds():
+    """Rates over 40 seeds nobody tuned on; the first calibration met slope_ratio, rest_samples,
+    shallow_fraction and q1_nonnegative_fraction in none of them."""
+    runs = (simulate_study(TwinConfig(), seed=s) for s in range(100, 140))
+    rates = calibration.shape_target_rates((train, meta.base) for meta, train, _ in runs).set_index("statistic")
+    base_rest = rates.loc["base_rest_angle_deg", "met_fraction"]
+    rates = rates.drop(index="base_rest_angle_deg")
+    low = rates[rates.met_fraction < np.where(rates.kind == "shape", 0.6, 0.75)]
+    assert low.empty, low
+    # The base rests pre-bent only when the least hysteretic restart is one seated pre-bent.
+    assert base_rest >= 0.25

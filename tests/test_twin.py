@@ -16,8 +16,9 @@ QUIET = replace(
                         pressure_noise_bar=0.0),
     camera=replace(twin.CameraConfig(), pixel_noise_px=0.0),
 )
-STILL = twin.Restart(offset_v=0.0, sensitivity_v_per_deg=0.01, leak_time_constant_s=200.0,
-                     hysteresis_width_deg=4.0, drift_rate_v_per_s=0.0, rest_offset_deg=0.0)
+STILL = twin.Restart(offset_v=0.0, sensitivity_v_per_deg=0.0065, leak_time_constant_s=1200.0,
+                     hysteresis_width_deg=4.0, release_lag_s=0.55, silicone_coupling=0.2,
+                     drift_rate_v_per_s=0.0, rest_offset_deg=0.0)
 
 
 def _files(folder):
@@ -52,9 +53,13 @@ def test_rest_at_zero_pressure():
     # hysteresis leaves after unloading: the mean play radius, width / 4.
     assert at_rest.sum() > 100
     residual_deg = STILL.rest_offset_deg + STILL.hysteresis_width_deg / 4
-    settled = rec["angle_deg"].to_numpy()[at_rest]
-    assert settled.min() == pytest.approx(residual_deg, abs=0.05)
-    assert np.median(settled) < residual_deg + 1.0
+    angle = rec["angle_deg"].to_numpy()
+    assert angle[at_rest].min() == pytest.approx(residual_deg, abs=0.05)
+    # Vented, the tip relaxes towards that pose without overshooting it or turning back.
+    stretches = np.split(np.arange(len(angle)), np.flatnonzero(np.diff(at_rest.astype(int))) + 1)
+    for idx in (s for s in stretches if at_rest[s[0]] and len(s) > 5):
+        assert (np.diff(angle[idx]) <= 1e-6).all()
+        assert angle[idx].min() >= residual_deg - 0.05
 
 
 def test_undershoot_after_release():
@@ -103,10 +108,38 @@ def test_time_increases_and_sample_rate_is_about_30_hz():
 
 
 def test_restarts_change_the_rig():
-    states = [twin.draw_restart(twin.TwinConfig(), s) for s in range(20)]
-    sens = np.array([s.sensitivity_v_per_deg for s in states])
-    lo, hi = twin.RestartRanges().sensitivity_v_per_deg
+    ranges = twin.RestartRanges()
+    states = [twin.draw_restart(twin.TwinConfig(), s) for s in range(40)]
+    prebent = np.array([s.rest_offset_deg >= ranges.shifted_rest_offset_deg[0] for s in states])
+    gain = np.where(prebent, ranges.pretension_sensitivity_gain, 1.0)
+    sens = np.array([s.sensitivity_v_per_deg for s in states]) / gain
+    lo, hi = ranges.sensitivity_v_per_deg
     assert ((sens >= lo) & (sens <= hi)).all() and np.ptp(sens) > 0.3 * (hi - lo)
+    assert 0 < prebent.sum() < len(states)
+
+
+def test_a_prebent_finger_has_narrower_play_and_a_quicker_release():
+    ranges = twin.RestartRanges()
+    states = [twin.draw_restart(twin.TwinConfig(), s) for s in range(200)]
+    prebent = [s for s in states if s.rest_offset_deg >= ranges.shifted_rest_offset_deg[0]]
+    k = ranges.pretension_hysteresis_factor
+    assert all(s.release_lag_s <= k * ranges.release_lag_s[1] for s in prebent)
+    assert all(s.hysteresis_width_deg <= k * ranges.hysteresis_width_deg[1] for s in prebent)
+
+
+def test_the_tip_returns_slower_than_it_bends():
+    """Loading lag short, release lag long: the voltage is back near rest while the tip is still bent."""
+    rec = twin.simulate_recording(replace(STILL, silicone_coupling=0.0), QUIET, rng_seed=5)
+    v, angle = rec["voltage_v"].to_numpy(), rec["angle_deg"].to_numpy()
+    for start, stop in split_cycles(angle)[1:-1]:
+        peak = start + int(np.argmax(angle[start:stop]))
+        if angle[peak] < 40:
+            continue
+        released = peak + int(np.flatnonzero(v[peak:stop] < 0.01)[0])
+        assert angle[released] > 0.15 * angle[peak]
+        # ... and on the way up the voltage follows the angle closely (a straight loading branch).
+        up = slice(start, peak)
+        assert np.corrcoef(v[up], angle[up])[0, 1] > 0.97
 
 
 def test_fewer_than_two_experiments_is_refused():

@@ -6,7 +6,7 @@ Each stage is a small, documented physical model:
 
 1. **Pressure programme** - inflation pulses whose peak heights follow a
    staircase (rising, falling, paired or irregular). The operator sets one
-   of two pulse periods (~145 or ~195 samples at 30 Hz, as in the authors'
+   of two pulse periods (~150 or ~195 samples at 30 Hz, as in the authors'
    recordings); the regulator ramps the pressure up linearly and the valve
    vents it in a shorter ramp, then the finger rests at 0 bar. The training
    and test recordings of an experiment run the same programme (as an
@@ -15,7 +15,7 @@ Each stage is a small, documented physical model:
    ``theta_eq = theta_sat * tanh(p / p_sat)``, nearly linear up to ~110 deg.
    The wire sits on the strain-limiting layer and sees this bending at once;
    the tip follows it through a viscoelastic lag that is short while the
-   chambers drive it (loading) and several times longer when they vent,
+   chambers drive it (loading) and up to twice as long when they vent,
    since only the silicone's elastic recovery brings the finger back
    (release). Then a rate-independent material hysteresis (a
    Prandtl-Ishlinskii sum of play operators). The slow release is what makes
@@ -86,7 +86,6 @@ class ProgrammeConfig:
     period_jitter_s: float = 0.08          # rms deviation from the setting (a hand-set timer)
     rise_fraction: float = 0.50            # part of a period spent inflating (a linear ramp)
     fall_fraction: float = 0.26            # part spent venting; the rest is at 0 bar
-
     peak_min_deg: tuple = (8.0, 12.0)      # lowest step of a staircase
     peak_max_deg: tuple = (50.0, 112.0)    # highest step aimed at (the paper shows 47-111 deg)
     steps: tuple = (4, 6)                  # staircase levels before it repeats
@@ -201,9 +200,10 @@ def draw_restart(config: TwinConfig, seed) -> Restart:
     r = config.restart
     shifted = rng.random() < r.shifted_rest_probability
     slack = r.pretension_hysteresis_factor if shifted else 1.0
+    gain = r.pretension_sensitivity_gain if shifted else 1.0
     return Restart(
         offset_v=_uniform(rng, r.offset_v),
-        sensitivity_v_per_deg=(r.pretension_sensitivity_gain if shifted else 1.0) * _uniform(rng, r.sensitivity_v_per_deg),
+        sensitivity_v_per_deg=gain * _uniform(rng, r.sensitivity_v_per_deg),
         leak_time_constant_s=_uniform(rng, r.leak_time_constant_s),
         hysteresis_width_deg=slack * _uniform(rng, r.hysteresis_width_deg),
         release_lag_s=slack * _uniform(rng, r.release_lag_s),
@@ -238,7 +238,8 @@ def draw_programme(config: TwinConfig, seed) -> Programme:
     """A staircase programme: rising, falling, paired (each level twice) or irregular."""
     rng = np.random.default_rng(seed)
     cfg = config.programme
-    setting = rng.choice(len(cfg.pulse_periods_s), p=np.asarray(cfg.period_probabilities) / sum(cfg.period_probabilities))
+    weights = np.asarray(cfg.period_probabilities, float)
+    setting = rng.choice(len(cfg.pulse_periods_s), p=weights / weights.sum())
     period_s = float(cfg.pulse_periods_s[setting] + rng.normal(0.0, cfg.period_jitter_s))
     n_pulses = int(np.ceil(config.n_samples / config.sample_rate_hz / period_s))
     low, high = _uniform(rng, cfg.peak_min_deg), _uniform(rng, cfg.peak_max_deg)

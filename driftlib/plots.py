@@ -27,13 +27,21 @@ def save(fig, path: str | Path | None):
     return fig
 
 
-def plot_voltage(recordings: dict[str, pd.DataFrame], path=None):
-    """Sensor voltage against sample index, all experiments overlaid."""
-    fig, ax = plt.subplots(figsize=(8, 4))
+def _draw_voltage(ax, recordings: dict[str, pd.DataFrame], legend_fontsize: int = 7):
     for exp_id, df in recordings.items():
         ax.plot(df["voltage_v"].to_numpy(), lw=0.8, label=f"exp {exp_id}")
     ax.set(xlabel="sample", ylabel="sensor voltage (V)")
-    ax.legend(ncol=3, fontsize=7)
+    ax.legend(ncol=3, fontsize=legend_fontsize)
+
+
+def _draw_loop(ax, df: pd.DataFrame):
+    ax.plot(df["voltage_v"], df["angle_deg"], lw=0.7, color="slategray")
+
+
+def plot_voltage(recordings: dict[str, pd.DataFrame], path=None):
+    """Sensor voltage against sample index, all experiments overlaid."""
+    fig, ax = plt.subplots(figsize=(8, 4))
+    _draw_voltage(ax, recordings)
     return save(fig, path)
 
 
@@ -67,8 +75,7 @@ def plot_loops(recordings: dict[str, pd.DataFrame], path=None, ncols: int = 5):
     nrows = -(-len(ids) // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 2.8 * nrows), squeeze=False)
     for ax, exp_id in zip(axes.flat, ids):
-        df = recordings[exp_id]
-        ax.plot(df["voltage_v"], df["angle_deg"], lw=0.7, color="slategray")
+        _draw_loop(ax, recordings[exp_id])
         ax.set_title(f"experiment {exp_id}", fontsize=9)
     for ax in axes.flat[len(ids):]:
         ax.axis("off")
@@ -97,15 +104,12 @@ def plot_shape_comparison(recordings: dict[str, pd.DataFrame], reference_dir=Non
     grid = fig.add_gridspec(nrows, len(ids) + 2, height_ratios=[1.0, 1.6][:nrows])
     for k, exp_id in enumerate(ids):
         ax = fig.add_subplot(grid[0, k])
-        df = recordings[exp_id]
-        ax.plot(df["voltage_v"], df["angle_deg"], lw=0.7, color="slategray")
+        _draw_loop(ax, recordings[exp_id])
         ax.set(title=f"twin: experiment {exp_id}", xlabel="sensor voltage (V)",
                ylabel="bending angle (deg)" if k == 0 else None)
     ax = fig.add_subplot(grid[0, len(ids):])
-    for exp_id, df in recordings.items():
-        ax.plot(df["voltage_v"].to_numpy(), lw=0.8, label=f"exp {exp_id}")
-    ax.set(title="twin: sensor voltage", xlabel="sample", ylabel="sensor voltage (V)")
-    ax.legend(ncol=3, fontsize=6)
+    _draw_voltage(ax, recordings, legend_fontsize=6)
+    ax.set_title("twin: sensor voltage")
     if refs:
         spans = [grid[1, :len(ids)], grid[1, len(ids):]]
         for span, ref in zip(spans, refs):

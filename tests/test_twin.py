@@ -123,6 +123,7 @@ def test_a_prebent_finger_has_narrower_play_and_a_quicker_release():
     states = [twin.draw_restart(twin.TwinConfig(), s) for s in range(200)]
     prebent = [s for s in states if s.rest_offset_deg >= ranges.shifted_rest_offset_deg[0]]
     k = ranges.pretension_hysteresis_factor
+    assert prebent
     assert all(s.release_lag_s <= k * ranges.release_lag_s[1] for s in prebent)
     assert all(s.hysteresis_width_deg <= k * ranges.hysteresis_width_deg[1] for s in prebent)
 
@@ -131,15 +132,18 @@ def test_the_tip_returns_slower_than_it_bends():
     """Loading lag short, release lag long: the voltage is back near rest while the tip is still bent."""
     rec = twin.simulate_recording(replace(STILL, silicone_coupling=0.0), QUIET, rng_seed=5)
     v, angle = rec["voltage_v"].to_numpy(), rec["angle_deg"].to_numpy()
+    checked = 0
     for start, stop in split_cycles(angle)[1:-1]:
         peak = start + int(np.argmax(angle[start:stop]))
         if angle[peak] < 40:
             continue
+        checked += 1
         released = peak + int(np.flatnonzero(v[peak:stop] < 0.01)[0])
         assert angle[released] > 0.15 * angle[peak]
         # ... and on the way up the voltage follows the angle closely (a straight loading branch).
         up = slice(start, peak)
         assert np.corrcoef(v[up], angle[up])[0, 1] > 0.97
+    assert checked >= 2
 
 
 def test_fewer_than_two_experiments_is_refused():

@@ -16,9 +16,19 @@ dynamic part or both. :func:`run_phase` runs a phase with either engine:
              features never change either, so they are computed once and
              the dynamic part is stepped by a hand-written forward/backward
              and Adam update over one flat parameter vector (no autograd
-             graph, no optimizer bookkeeping per tensor). The update is the
-             same as ``torch.optim.Adam(weight_decay=...)``; results agree
-             with the plain loop to float32 rounding (tests/test_training.py).
+             graph, no optimizer bookkeeping per tensor). A phase that
+             trains the static part (alone or with the dynamic part) runs
+             each step as one compiled call (:mod:`driftlib.network_kernel`:
+             the LSTM's recurrence forward and backward in numba, the
+             large products in BLAS). The update is the same as
+             ``torch.optim.Adam(weight_decay=...)``; a step's loss and
+             gradient equal autograd's, and short runs agree with the plain
+             loop to float32 rounding (tests/test_training.py). Over the
+             paper's hundreds of epochs rounding differences grow as they
+             do between two runs of the plain loop whose start differs in
+             the 7th digit (training at lr 1e-3 is chaotic), so a long run
+             of either engine is one draw from the same spread, not the
+             same number.
 
 Minibatches are 128 consecutive samples in order, each one sequence from a
 zero state (the authors' "unbatched" LSTM input). Replay batches cycle
@@ -35,7 +45,7 @@ from torch import nn
 
 from .network import DriftNet, as_input
 
-__all__ = ["LossWeights", "Batches", "ReplayBuffer", "run_phase", "FlatAdam"]
+__all__ = ["LossWeights", "Batches", "ReplayBuffer", "run_phase", "FlatAdam", "QuadraticAnchor"]
 
 
 @dataclass(frozen=True)
@@ -149,6 +159,13 @@ class FlatAdam:
         if state is not None:  # continue a torch Adam's moments (the authors' variant)
             self.m, self.v, self.step_count = state
 
+    @classmethod
+    def over(cls, param: torch.Tensor, grad: torch.Tensor, **kwargs) -> "FlatAdam":
+        """An Adam that updates ``param`` in place from ``grad`` (both flat; views are fine)."""
+        adam = cls([param], **kwargs)
+        adam.param, adam.grad = param, grad
+        return adam
+
     def views(self, flat):
         out, start = [], 0
         for shape in self.shapes:
@@ -168,7 +185,8 @@ class FlatAdam:
         self.v.mul_(beta2).addcmul_(g, g, value=1 - beta2)
         bias1 = 1 - beta1 ** self.step_count
         bias2_sqrt = (1 - beta2 ** self.step_count) ** 0.5
-        denom = self.v.sqrt().div_(bias2_sqrt).add_(self.eps)
+        # numpy's sqrt: torch's vectorised one is ~10x slower where v is 0 (a dead unit's moments).
+        denom = torch.from_numpy(np.sqrt(self.v.numpy())).div_(bias2_sqrt).add_(self.eps)
         self.param.addcdiv_(self.m, denom, value=-self.lr / bias1)
 
 
@@ -251,6 +269,134 @@ def _fast_dynamic_phase(net, current, replay, previous_out, epochs, optimizer_ar
         p.copy_(v)
 
 
+@dataclass(frozen=True)
+class QuadraticAnchor:
+    """A penalty ``weight / 2 * sum_i F_i (theta_i - a_i)^2`` over every parameter (EWC's anchor).
+
+    ``importance`` and ``anchor`` hold one tensor per parameter of the
+    network, in ``net.parameters()`` order. Calling it on a network gives
+    the penalty as a differentiable scalar (the plain loop); the fast engine
+    adds its gradient ``weight * F * (theta - a)`` directly.
+    """
+
+    weight: float
+    importance: list
+    anchor: list
+
+    def __call__(self, net) -> torch.Tensor:
+        return 0.5 * self.weight * sum((f * (p - a) ** 2).sum()
+                                       for f, p, a in zip(self.importance, net.parameters(), self.anchor))
+
+
+class _Sequences:
+    """A current batch and its replay batch as padded sequences for the compiled step.
+
+    ``x`` is (B, T, C) with zeros past each sequence's length; ``rows``
+    picks the B*T flattened time steps that are real samples, current batch
+    first, in the order of ``y`` and ``grad_scale``. The LSTM's buffers are
+    kept with the pair, so rows past a sequence's length stay zero.
+    """
+
+    def __init__(self, xs, ys, scales, hidden):
+        self.lengths = np.array([len(x) for x in xs], dtype=np.int64)
+        n_seq, steps, n_in = len(xs), int(self.lengths.max()), xs[0].shape[1]
+        self.x = np.zeros((n_seq, steps, n_in), np.float32)
+        for b, x in enumerate(xs):
+            self.x[b, :len(x)] = x.numpy()
+        self.rows = np.concatenate([np.arange(len(x)) + b * steps for b, x in enumerate(xs)]).astype(np.int64)
+        self.y = np.concatenate([y.numpy().reshape(-1) for y in ys]).astype(np.float32)
+        self.grad_scale = np.concatenate([np.full(len(x), s, np.float32) for x, s in zip(xs, scales)])
+        self.n_current = len(xs[0])
+        self.previous_out = np.zeros(self.n_current, np.float32)
+        self.h = np.zeros((n_seq, steps, hidden), np.float32)
+        self.c, self.tanh_c, self.dh = (np.zeros_like(self.h) for _ in range(3))
+        self.acts = np.zeros((n_seq, steps, 4 * hidden), np.float32)
+        self.dgates = np.zeros_like(self.acts)
+
+    def buffers(self):
+        return self.h, self.c, self.acts, self.tanh_c
+
+
+def _flat_parameters(net) -> torch.Tensor:
+    return torch.cat([p.detach().reshape(-1) for p in net.parameters()]).clone()
+
+
+@torch.no_grad()
+def _fast_network_phase(net, current, replay, previous, epochs, optimizer_args, weights, on_epoch,
+                        train, anchor):
+    """Static part or whole network, one compiled call per step (:mod:`driftlib.network_kernel`).
+
+    The step is the plain loop's: the current batch and its replay batch
+    (each its own sequence from a zero state) through the LSTM, the linear
+    layer and the dynamic part; the same weighted MSE, LwF and anchor terms;
+    one Adam update of the trainable parameters (the static part's come
+    first in the flat vector, so "static" trains a prefix of it). The
+    previous model's outputs (LwF) come from the same compiled forward, so
+    that on a task's first step they equal the network's exactly, as in the
+    plain loop (an L1 term's gradient at zero is zero).
+    """
+    from .network_kernel import network_forward, network_step, parameter_sizes
+
+    sizes = parameter_sizes(net)
+    n_static = int(sum(p.numel() for p in net.static.parameters()))
+    n_train = n_static if train == "static" else int(sizes.sum())
+    lstm, dynamic = net.static.lstm, net.dynamic
+    dims = np.array([lstm.hidden_size, lstm.input_size, net.static.linear.out_features,
+                     dynamic.hidden.out_features], dtype=np.int64)
+    flat = _flat_parameters(net)
+    grad = torch.zeros_like(flat)
+    adam = FlatAdam.over(flat[:n_train], grad[:n_train], **optimizer_args)
+    flat_np, grad_np = flat.numpy(), grad.numpy()
+    previous_np = _flat_parameters(previous).numpy() if previous is not None else None
+    lwf = float(weights.lwf) if previous is not None else 0.0
+    if anchor is not None:
+        importance = torch.cat([f.reshape(-1) for f in anchor.importance])[:n_train]
+        anchored = torch.cat([a.reshape(-1) for a in anchor.anchor])[:n_train]
+        anchor_scale = anchor.weight * importance
+    n_cur = len(current)
+    n_rep = len(replay) if replay is not None else 0
+    pairs = {}
+    step = 0
+    for epoch in range(epochs):
+        total = 0.0
+        for i in range(n_cur):
+            key = (i, step % n_rep if n_rep else 0)
+            if key not in pairs:
+                xs, ys = [current.x[i]], [current.y[i]]
+                scales = [2.0 * weights.current / len(current.x[i])]
+                if n_rep:
+                    xs.append(replay.x[key[1]]), ys.append(replay.y[key[1]])
+                    scales.append(2.0 * weights.replay / len(replay.x[key[1]]))
+                pairs[key] = seq = _Sequences(xs, ys, scales, lstm.hidden_size)
+                if previous_np is not None:
+                    out = network_forward(seq.x, seq.lengths, seq.rows, previous_np, sizes, dims, *seq.buffers())[3]
+                    seq.previous_out[:] = out[:seq.n_current]
+            seq = pairs[key]
+            step += 1
+            total += network_step(seq.x, seq.lengths, seq.rows, seq.y, seq.grad_scale, seq.n_current,
+                                  seq.previous_out, lwf, flat_np, grad_np, sizes, dims, train != "static",
+                                  *seq.buffers(), seq.dh, seq.dgates)
+            if anchor is not None:
+                offset = adam.param - anchored
+                adam.grad.addcmul_(anchor_scale, offset)
+                total += 0.5 * float(torch.dot(anchor_scale * offset, offset))
+            adam.step()
+        if on_epoch:
+            on_epoch(epoch, total / n_cur)
+    torch.nn.utils.vector_to_parameters(flat, net.parameters())
+    return adam
+
+
+def _as_torch_adam(adam: FlatAdam, params, args) -> torch.optim.Adam:
+    """A torch Adam over ``params`` holding ``adam``'s moments: a later phase continues it."""
+    optimizer = torch.optim.Adam(params, **args)
+    sizes = [p.numel() for p in params]
+    for p, m, v in zip(params, torch.split(adam.m, sizes), torch.split(adam.v, sizes)):
+        optimizer.state[p] = {"step": torch.tensor(float(adam.step_count)), "exp_avg": m.reshape(p.shape).clone(),
+                              "exp_avg_sq": v.reshape(p.shape).clone()}
+    return optimizer
+
+
 def run_phase(net: DriftNet, current: Batches, *, epochs: int, train: str, optimizer=None,
               optimizer_args: dict | None = None, weights: LossWeights = LossWeights(),
               replay: Batches | None = None, previous: nn.Module | None = None,
@@ -264,7 +410,8 @@ def run_phase(net: DriftNet, current: Batches, *, epochs: int, train: str, optim
     replay, previous : replay batches and the frozen previous model, or None
         to leave out the replay or the LwF term.
     penalty : ``penalty(net) -> scalar tensor`` added to every step's loss
-        (e.g. EWC's quadratic anchor); such a phase always runs the autograd loop.
+        (e.g. EWC's :class:`QuadraticAnchor`); the fast engine knows the
+        anchor's gradient, any other penalty runs the autograd loop.
     """
     if engine not in ("plain", "fast"):
         raise ValueError(f"engine must be 'plain' or 'fast', got {engine!r}")
@@ -290,12 +437,16 @@ def run_phase(net: DriftNet, current: Batches, *, epochs: int, train: str, optim
         _fast_dynamic_phase(net, current, replay, previous_out, epochs, {**args, "state": state},
                             weights, on_epoch)
         return None
-    if optimizer is None:
-        optimizer = torch.optim.Adam(trainable, **args)
+    if engine == "fast" and optimizer is None and (penalty is None or isinstance(penalty, QuadraticAnchor)):
+        adam = _fast_network_phase(net, current, replay, previous, epochs, args, weights, on_epoch, train,
+                                   penalty)
+        return _as_torch_adam(adam, trainable, args)
     previous_out = None
     if engine == "fast" and previous is not None:
         with torch.no_grad():
             previous_out = [previous(x) for x in current.x]
+    if optimizer is None:
+        optimizer = torch.optim.Adam(trainable, **args)
     _autograd_phase(net, current, replay, previous, epochs, optimizer, weights, on_epoch, previous_out,
                     penalty)
     return optimizer

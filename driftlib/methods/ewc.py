@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import torch
 
-from ..training import LossWeights, run_phase
+from ..training import LossWeights, QuadraticAnchor, run_phase
 from .base import ContinualMethod
 from .registry import register
 
@@ -69,12 +69,7 @@ class EWC(ContinualMethod):
         self._consolidate(net, ctx)
 
     def adapt(self, net, ctx):
-        fisher, anchor, weight = ctx.state["fisher"], ctx.state["anchor"], self.penalty_weight
-
-        def penalty(model):
-            return 0.5 * weight * sum((f * (p - a) ** 2).sum()
-                                      for f, p, a in zip(fisher, model.parameters(), anchor))
-
+        penalty = QuadraticAnchor(self.penalty_weight, ctx.state["fisher"], ctx.state["anchor"])
         run_phase(net, ctx.batches(), epochs=ctx.config.adapt_epochs, train="all",
                   optimizer_args={"lr": ctx.config.lr, "weight_decay": ctx.config.weight_decay},
                   weights=LossWeights(1.0, 0.0, 0.0), engine=ctx.config.engine,

@@ -1,0 +1,112 @@
+"""The LSTM's recurrence, forward and backward, compiled (numba) for the fast engine.
+
+The network's LSTM is tiny (16 hidden units) and runs on 128-step
+sequences, so PyTorch spends its time dispatching ~10 small operations per
+time step, forward and again backward, rather than computing. Only the
+recurrence itself must be sequential: the input projection ``x W_ih^T + b``
+and every weight gradient (``dW_hh = sum_t dgates_t h_{t-1}^T``, ``dW_ih``,
+the biases) are whole-sequence matrix products done in torch outside. These
+two kernels are what is left: per time step a 64x16 matrix-vector product
+and the gate non-linearities, in PyTorch's gate order (input, forget, cell,
+output) and from a zero state, as ``nn.LSTM`` does for an unbatched input.
+
+Sequences of one call may have different lengths (a recording's last
+minibatch is shorter); rows past a sequence's length are left untouched
+forward and must carry a zero gradient backward.
+
+Example
+-------
+>>> import numpy as np
+>>> xg = np.zeros((1, 3, 8), np.float32); w_hh = np.zeros((8, 2), np.float32)
+>>> h, c, acts, tc = (np.zeros((1, 3, 2), np.float32), np.zeros((1, 3, 2), np.float32),
+...                   np.zeros((1, 3, 8), np.float32), np.zeros((1, 3, 2), np.float32))
+>>> lstm_forward(xg, w_hh, np.array([3]), h, c, acts, tc)
+>>> float(acts[0, 0, 0])  # sigmoid(0)
+0.5
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["lstm_forward", "lstm_backward"]
+
+
+@numba.njit(cache=True, nogil=True)
+def _sigmoid(x):
+    return np.float32(1.0) / (np.float32(1.0) + np.exp(-x))
+
+
+@numba.njit(cache=True, nogil=True)
+def _tanh(x):
+    # tanh(x) = 2 sigmoid(2x) - 1: within 2e-7 of libm's tanhf (absolute; |tanh| <= 1)
+    # at a quarter of its cost, which dominates the forward step.
+    return np.float32(2.0) * _sigmoid(np.float32(2.0) * x) - np.float32(1.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def lstm_forward(xg, w_hh, lengths, h, c, acts, tc):
+    """Run the recurrence; fill ``h``, ``c``, ``acts`` (gates after activation) and ``tc = tanh(c)``.
+
+    xg : (B, T, 4H) float32, the input projection plus both biases.
+    w_hh : (4H, H) float32. lengths : (B,) steps of each sequence.
+    """
+    n_seq, _, four_h = xg.shape
+    hidden = four_h // 4
+    w_t = np.ascontiguousarray(w_hh.T)  # (H, 4H): the inner loop below runs along a row
+    gates = np.empty(four_h, np.float32)
+    for b in range(n_seq):
+        h_prev = np.zeros(hidden, np.float32)
+        c_prev = np.zeros(hidden, np.float32)
+        for t in range(lengths[b]):
+            gates[:] = xg[b, t]
+            for k in range(hidden):
+                for j in range(four_h):
+                    gates[j] += w_t[k, j] * h_prev[k]
+            for j in range(four_h):
+                if hidden * 2 <= j < hidden * 3:
+                    acts[b, t, j] = _tanh(gates[j])
+                else:
+                    acts[b, t, j] = _sigmoid(gates[j])
+            for k in range(hidden):
+                i, f = acts[b, t, k], acts[b, t, hidden + k]
+                g, o = acts[b, t, 2 * hidden + k], acts[b, t, 3 * hidden + k]
+                cell = f * c_prev[k] + i * g
+                c[b, t, k] = cell
+                tanh_c = _tanh(cell)
+                tc[b, t, k] = tanh_c
+                h[b, t, k] = o * tanh_c
+                c_prev[k] = cell
+                h_prev[k] = o * tanh_c
+
+
+@numba.njit(cache=True, nogil=True)
+def lstm_backward(dh, w_hh, lengths, c, acts, tc, dgates):
+    """Back-propagate through time; fill ``dgates`` (B, T, 4H), the gradient at the gates' inputs.
+
+    dh : (B, T, H) the loss's gradient at every output h_t (from above).
+    The caller turns ``dgates`` into the weight gradients with matrix products.
+    """
+    n_seq, _, four_h = acts.shape
+    hidden = four_h // 4
+    one = np.float32(1.0)
+    for b in range(n_seq):
+        dh_next = np.zeros(hidden, np.float32)
+        dc_next = np.zeros(hidden, np.float32)
+        for t in range(lengths[b] - 1, -1, -1):
+            for k in range(hidden):
+                i, f = acts[b, t, k], acts[b, t, hidden + k]
+                g, o = acts[b, t, 2 * hidden + k], acts[b, t, 3 * hidden + k]
+                tanh_c = tc[b, t, k]
+                grad_h = dh[b, t, k] + dh_next[k]
+                grad_c = dc_next[k] + grad_h * o * (one - tanh_c * tanh_c)
+                c_before = c[b, t - 1, k] if t > 0 else np.float32(0.0)
+                dgates[b, t, k] = grad_c * g * i * (one - i)
+                dgates[b, t, hidden + k] = grad_c * c_before * f * (one - f)
+                dgates[b, t, 2 * hidden + k] = grad_c * i * (one - g * g)
+                dgates[b, t, 3 * hidden + k] = grad_h * tanh_c * o * (one - o)
+                dc_next[k] = grad_c * f
+            dh_next[:] = np.float32(0.0)
+            for j in range(four_h):
+                for k in range(hidden):
+                    dh_next[k] += w_hh[j, k] * dgates[b, t, j]

@@ -1,0 +1,156 @@
+"""One training step of the whole network, compiled: loss and gradient in a single call.
+
+A step of the fast engine's whole-network phase (:mod:`driftlib.training`)
+is about fifty small tensor operations; on a 2x128-sample step PyTorch
+spends more time dispatching them than computing. Here the step is one
+numba call: the LSTM (:mod:`driftlib.lstm_kernel`), the linear layer, the
+dynamic part, the weighted MSE and LwF terms, and the backward pass, with
+the three large matrix products done by BLAS (``np.dot``).
+
+Parameters live in one flat float32 vector in ``DriftNet.named_parameters()``
+order (LSTM ``weight_ih, weight_hh, bias_ih, bias_hh``, linear ``weight,
+bias``, dynamic ``hidden.weight, hidden.bias, out.weight, out.bias``); the
+gradient is written into a vector of the same layout. When only the static
+part trains the dynamic part's gradient is not computed (its slots are left
+as they were).
+
+Example
+-------
+>>> from driftlib.network import DriftNet
+>>> sizes = parameter_sizes(DriftNet.create(seed=0))
+>>> [int(n) for n in sizes]
+[64, 1024, 64, 64, 1024, 64, 16384, 256, 256, 1]
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .lstm_kernel import lstm_backward, lstm_forward
+
+__all__ = ["parameter_sizes", "network_step"]
+
+
+def parameter_sizes(net) -> np.ndarray:
+    """Number of elements of each parameter, in the flat vector's order."""
+    return np.array([p.numel() for _, p in net.named_parameters()], dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _split(flat, sizes, hidden, n_in, features, width):
+    """The ten parameter tensors as views into ``flat``."""
+    ends = np.cumsum(sizes)
+    starts = ends - sizes
+    four = 4 * hidden
+    return (flat[starts[0]:ends[0]].reshape((four, n_in)), flat[starts[1]:ends[1]].reshape((four, hidden)),
+            flat[starts[2]:ends[2]], flat[starts[3]:ends[3]],
+            flat[starts[4]:ends[4]].reshape((features, hidden)), flat[starts[5]:ends[5]],
+            flat[starts[6]:ends[6]].reshape((width, features)), flat[starts[7]:ends[7]],
+            flat[starts[8]:ends[8]], flat[starts[9]:ends[9]])
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_bias_relu(z, bias):
+    """z <- max(z + bias, 0), in place, row by row."""
+    for r in range(z.shape[0]):
+        for j in range(z.shape[1]):
+            v = z[r, j] + bias[j]
+            z[r, j] = v if v > 0 else np.float32(0.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def network_forward(x, lengths, rows, flat, sizes, dims, h, c, acts, tanh_c):
+    """Angles (deg) of the ``rows`` of the padded sequences ``x`` (B, T, C); fills the LSTM's buffers.
+
+    Returns ``(h_rows, features, hidden, out)``: the activations a backward pass needs.
+    """
+    hidden, n_in, features, width = dims[0], dims[1], dims[2], dims[3]
+    w_ih, w_hh, b_ih, b_hh, w_lin, b_lin, w1, b1, w2, b2 = _split(flat, sizes, hidden, n_in, features, width)
+    n_seq, steps = x.shape[0], x.shape[1]
+    xg = np.empty((n_seq, steps, 4 * hidden), np.float32)
+    bias = b_ih + b_hh
+    for b in range(n_seq):
+        for t in range(lengths[b]):
+            for j in range(4 * hidden):
+                s = bias[j]
+                for k in range(n_in):
+                    s += w_ih[j, k] * x[b, t, k]
+                xg[b, t, j] = s
+    lstm_forward(xg, w_hh, lengths, h, c, acts, tanh_c)
+    n_rows = rows.shape[0]
+    h_flat = h.reshape((n_seq * steps, hidden))
+    h_rows = np.empty((n_rows, hidden), np.float32)
+    for r in range(n_rows):
+        h_rows[r] = h_flat[rows[r]]
+    feats = np.dot(h_rows, w_lin.T)
+    _add_bias_relu(feats, b_lin)
+    hid = np.dot(feats, w1.T)
+    _add_bias_relu(hid, b1)
+    out = np.dot(hid, w2) + b2[0]
+    return h_rows, feats, hid, out
+
+
+@numba.njit(cache=True, nogil=True)
+def network_step(x, lengths, rows, y, grad_scale, n_current, previous_out, lwf, flat, grad, sizes, dims,
+                 train_dynamic, h, c, acts, tanh_c, dh, dgates):
+    """Loss of one step (the sum of its weighted terms) and its gradient into ``grad``.
+
+    y, grad_scale : (N,) targets and ``2 w / n`` of each row's MSE term.
+    previous_out : (n_current,) the previous model's outputs for the LwF
+        term on the current rows (ignored when ``lwf`` is 0).
+    """
+    hidden, n_in, features, width = dims[0], dims[1], dims[2], dims[3]
+    w_ih, w_hh, b_ih, b_hh, w_lin, b_lin, w1, b1, w2, b2 = _split(flat, sizes, hidden, n_in, features, width)
+    g_ih, g_hh, g_bih, g_bhh, g_lin, g_blin, g_w1, g_b1, g_w2, g_b2 = _split(grad, sizes, hidden, n_in,
+                                                                            features, width)
+    h_rows, feats, hid, out = network_forward(x, lengths, rows, flat, sizes, dims, h, c, acts, tanh_c)
+    n_rows = rows.shape[0]
+    err = out - y
+    dout = err * grad_scale
+    loss = 0.5 * np.sum(err * err * grad_scale)
+    if lwf != 0.0:
+        scale = np.float32(lwf / n_current)
+        for r in range(n_current):
+            diff = out[r] - previous_out[r]
+            if diff > 0:
+                dout[r] += scale
+            elif diff < 0:
+                dout[r] -= scale
+            loss += abs(diff) * scale
+    # Dynamic part: Linear(256, 1) <- ReLU <- Linear(64, 256).
+    dhid = np.empty((n_rows, width), np.float32)
+    for r in range(n_rows):
+        for j in range(width):
+            dhid[r, j] = dout[r] * w2[j] if hid[r, j] > 0 else np.float32(0.0)
+    if train_dynamic:
+        g_w2[:] = np.dot(hid.T, dout)
+        g_b2[0] = np.sum(dout)
+        g_w1[:, :] = np.dot(dhid.T, feats)
+        g_b1[:] = np.sum(dhid, axis=0)
+    # Linear(16, 64) and its ReLU.
+    dfeats = np.dot(dhid, w1)
+    for r in range(n_rows):
+        for j in range(features):
+            if feats[r, j] <= 0:
+                dfeats[r, j] = np.float32(0.0)
+    g_lin[:, :] = np.dot(dfeats.T, h_rows)
+    g_blin[:] = np.sum(dfeats, axis=0)
+    # Through time.
+    dh_rows = np.dot(dfeats, w_lin)
+    n_seq, steps = x.shape[0], x.shape[1]
+    dh_flat = dh.reshape((n_seq * steps, hidden))
+    dh_flat[:, :] = np.float32(0.0)
+    for r in range(n_rows):
+        dh_flat[rows[r]] = dh_rows[r]
+    lstm_backward(dh, w_hh, lengths, c, acts, tanh_c, dgates)
+    g_ih[:, :] = np.float32(0.0)
+    g_hh[:, :] = np.float32(0.0)
+    g_bih[:] = np.float32(0.0)
+    for b in range(n_seq):
+        length = lengths[b]
+        # dW_hh = sum_t dgates_t h_{t-1}^T (h_{-1} = 0): one product per sequence.
+        g_hh += np.dot(dgates[b, 1:length].T, h[b, :length - 1])
+        g_ih += np.dot(dgates[b, :length].T, x[b, :length])
+        g_bih += np.sum(dgates[b, :length], axis=0)
+    g_bhh[:] = g_bih
+    return loss

@@ -28,7 +28,7 @@ import numpy as np
 
 from .lstm_kernel import lstm_backward, lstm_forward
 
-__all__ = ["parameter_sizes", "network_step"]
+__all__ = ["parameter_sizes", "network_forward", "network_step", "dynamic_step"]
 
 
 def parameter_sizes(net) -> np.ndarray:
@@ -91,6 +91,67 @@ def network_forward(x, lengths, rows, flat, sizes, dims, h, c, acts, tanh_c):
 
 
 @numba.njit(cache=True, nogil=True)
+def _output_gradient(out, y, grad_scale, n_current, previous_out, lwf):
+    """The loss (sum of its weighted terms) and its gradient at every row's output.
+
+    MSE terms: ``grad_scale`` is ``2 w / n`` per row. LwF: ``lwf`` times the
+    mean L1 distance of the first ``n_current`` rows to ``previous_out``
+    (its gradient at a zero distance is zero, as autograd's ``abs``).
+    """
+    err = out - y
+    dout = err * grad_scale
+    loss = 0.5 * np.sum(err * err * grad_scale)
+    if lwf != 0.0:
+        scale = np.float32(lwf / n_current)
+        for r in range(n_current):
+            diff = out[r] - previous_out[r]
+            if diff > 0:
+                dout[r] += scale
+            elif diff < 0:
+                dout[r] -= scale
+            loss += abs(diff) * scale
+    return dout, loss
+
+
+@numba.njit(cache=True, nogil=True)
+def _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, train_dynamic):
+    """Back through Linear(256, 1) and the ReLU: the gradient at the hidden layer's input.
+
+    With ``train_dynamic`` also the dynamic part's weight gradients.
+    """
+    n_rows, width = hid.shape
+    dhid = np.empty((n_rows, width), np.float32)
+    for r in range(n_rows):
+        for j in range(width):
+            dhid[r, j] = dout[r] * w2[j] if hid[r, j] > 0 else np.float32(0.0)
+    if train_dynamic:
+        g_w2[:] = np.dot(hid.T, dout)
+        g_b2[0] = np.sum(dout)
+        g_w1[:, :] = np.dot(dhid.T, feats)
+        g_b1[:] = np.sum(dhid, axis=0)
+    return dhid
+
+
+@numba.njit(cache=True, nogil=True)
+def dynamic_step(feats, y, grad_scale, n_current, previous_out, lwf, flat, grad, features, width):
+    """Loss and gradient of the dynamic part alone, on fixed static features (N, 64).
+
+    ``flat``/``grad`` hold the dynamic part's parameters only (``hidden.weight,
+    hidden.bias, out.weight, out.bias``).
+    """
+    w1 = flat[:width * features].reshape((width, features))
+    b1, w2, b2 = flat[width * features:width * (features + 1)], flat[width * (features + 1):-1], flat[-1:]
+    g_w1 = grad[:width * features].reshape((width, features))
+    g_b1, g_w2, g_b2 = grad[width * features:width * (features + 1)], grad[width * (features + 1):-1], grad[-1:]
+    hid = np.dot(feats, w1.T)
+    _add_bias_relu(hid, b1)
+    out = np.dot(hid, w2) + b2[0]
+    dout, loss = _output_gradient(out, y, grad_scale, n_current, previous_out, lwf)
+    _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, True)
+    return loss
+
+
+@numba.njit(cache=True, nogil=True)
 def network_step(x, lengths, rows, y, grad_scale, n_current, previous_out, lwf, flat, grad, sizes, dims,
                  train_dynamic, h, c, acts, tanh_c, dh, dgates):
     """Loss of one step (the sum of its weighted terms) and its gradient into ``grad``.
@@ -104,31 +165,11 @@ def network_step(x, lengths, rows, y, grad_scale, n_current, previous_out, lwf, 
     g_ih, g_hh, g_bih, g_bhh, g_lin, g_blin, g_w1, g_b1, g_w2, g_b2 = _split(grad, sizes, hidden, n_in,
                                                                             features, width)
     h_rows, feats, hid, out = network_forward(x, lengths, rows, flat, sizes, dims, h, c, acts, tanh_c)
-    n_rows = rows.shape[0]
-    err = out - y
-    dout = err * grad_scale
-    loss = 0.5 * np.sum(err * err * grad_scale)
-    if lwf != 0.0:
-        scale = np.float32(lwf / n_current)
-        for r in range(n_current):
-            diff = out[r] - previous_out[r]
-            if diff > 0:
-                dout[r] += scale
-            elif diff < 0:
-                dout[r] -= scale
-            loss += abs(diff) * scale
-    # Dynamic part: Linear(256, 1) <- ReLU <- Linear(64, 256).
-    dhid = np.empty((n_rows, width), np.float32)
-    for r in range(n_rows):
-        for j in range(width):
-            dhid[r, j] = dout[r] * w2[j] if hid[r, j] > 0 else np.float32(0.0)
-    if train_dynamic:
-        g_w2[:] = np.dot(hid.T, dout)
-        g_b2[0] = np.sum(dout)
-        g_w1[:, :] = np.dot(dhid.T, feats)
-        g_b1[:] = np.sum(dhid, axis=0)
+    dout, loss = _output_gradient(out, y, grad_scale, n_current, previous_out, lwf)
+    dhid = _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, train_dynamic)
     # Linear(16, 64) and its ReLU.
     dfeats = np.dot(dhid, w1)
+    n_rows = rows.shape[0]
     for r in range(n_rows):
         for j in range(features):
             if feats[r, j] <= 0:
@@ -154,3 +195,4 @@ def network_step(x, lengths, rows, y, grad_scale, n_current, previous_out, lwf, 
         g_bih += np.sum(dgates[b, :length], axis=0)
     g_bhh[:] = g_bih
     return loss
+

@@ -204,18 +204,22 @@ def _adam_state(optimizer, params):
 @torch.no_grad()
 def _fast_dynamic_phase(net, current, replay, previous_out, epochs, optimizer_args, weights,
                         on_epoch):
-    """Dynamic part only, on precomputed static features; manual forward/backward.
+    """Dynamic part only, on precomputed static features; one compiled call per step.
 
     The current batch and its replay batch are stacked into one matrix, so a
-    step is two large matrix products forward and two backward. Everything
-    that does not change within the phase (features, targets, per-row loss
-    scales) is prepared once per (current batch, replay batch) pair.
+    step is two large matrix products forward and two backward
+    (:func:`driftlib.network_kernel.dynamic_step`). Everything that does
+    not change within the phase (features, targets, per-row loss scales) is
+    prepared once per (current batch, replay batch) pair.
     """
+    from .network_kernel import dynamic_step
+
     dyn = net.dynamic
     n_cur = len(current)
     n_rep = len(replay) if replay is not None else 0
     feats = [net.static(x) for x in current.x]                      # each (n, 64)
     rep_feats = [net.static(x) for x in replay.x] if n_rep else []
+    no_previous = np.zeros(0, np.float32)
 
     def stack(i, k):
         n = feats[i].shape[0]
@@ -227,45 +231,31 @@ def _fast_dynamic_phase(net, current, replay, previous_out, epochs, optimizer_ar
             parts_f.append(rep_feats[k])
             parts_y.append(replay.y[k].reshape(-1))
             grad_scale.append(torch.full((r,), 2.0 * weights.replay / r))
-        return torch.cat(parts_f), torch.cat(parts_y), torch.cat(grad_scale), n
+        previous = previous_out[i].numpy() if previous_out is not None else no_previous
+        return (torch.cat(parts_f).numpy(), torch.cat(parts_y).numpy(), torch.cat(grad_scale).numpy(), n,
+                np.ascontiguousarray(previous, np.float32))
 
     # Replay batch k goes with step s: k = s mod n_rep, so (i, k) pairs repeat.
     pairs = {}
     params = [dyn.hidden.weight, dyn.hidden.bias, dyn.out.weight, dyn.out.bias]
     adam = FlatAdam(params, **optimizer_args)
-    w1, b1, w2, b2 = adam.views(adam.param)                         # (256,64) (256,) (1,256) (1,)
-    gw1, gb1, gw2, gb2 = adam.views(adam.grad)
-    w2_row, gw2_row = w2[0], gw2[0]
-    lwf_scale = weights.lwf
+    flat, grad = adam.param.numpy(), adam.grad.numpy()
+    lwf = float(weights.lwf) if previous_out is not None else 0.0
+    features, width = dyn.hidden.in_features, dyn.hidden.out_features
     step = 0
     for epoch in range(epochs):
-        total = torch.zeros(())
+        total = 0.0
         for i in range(n_cur):
             key = (i, step % n_rep if n_rep else 0)
             if key not in pairs:
                 pairs[key] = stack(*key)
-            f_all, y_all, grad_scale, n = pairs[key]
+            f_all, y_all, grad_scale, n, previous = pairs[key]
             step += 1
-            pre = torch.addmm(b1, f_all, w1.t())                     # (N, 256)
-            h = torch.relu(pre)
-            out = torch.addmv(b2, h, w2_row)                         # (N,)
-            err = out - y_all
-            dout = err * grad_scale
-            total.add_(torch.dot(err * err, grad_scale), alpha=0.5)  # sum of w * MSE terms
-            if previous_out is not None:
-                diff = out[:n] - previous_out[i]
-                dout[:n].add_(torch.sign(diff), alpha=lwf_scale / n)
-                total.add_(diff.abs().sum(), alpha=lwf_scale / n)
-            # Backward through Linear(256, 1), ReLU, Linear(64, 256).
-            torch.mv(h.t(), dout, out=gw2_row)
-            torch.sum(dout, 0, keepdim=True, out=gb2)
-            dh = torch.ops.aten.threshold_backward(torch.outer(dout, w2_row), h, 0.0)
-            torch.mm(dh.t(), f_all, out=gw1)
-            torch.sum(dh, 0, out=gb1)
+            total += dynamic_step(f_all, y_all, grad_scale, n, previous, lwf, flat, grad, features, width)
             adam.step()
         if on_epoch:
-            on_epoch(epoch, float(total) / n_cur)
-    for p, v in zip(params, (w1, b1, w2, b2)):
+            on_epoch(epoch, total / n_cur)
+    for p, v in zip(params, adam.views(adam.param)):
         p.copy_(v)
 
 

@@ -3,6 +3,8 @@
 Times, on a study (the default one by default) at the paper's epoch counts
 and one thread per process:
 
+- ``kernel_load_s``: loading (or, after a fresh clone, compiling) the fast
+  engine's numba kernels, paid once per process and kept out of the rest;
 - ``base_training_s``: the base training (550 epochs on task 0);
 - ``methods``: for every method (all registered ones by default), one trial
   over the tasks from the same base model; ``adaptive_task_mean_s`` and
@@ -36,6 +38,7 @@ from .methods import get_method, resolve
 from .methods.base import ContinualMethod
 from .reproduce import peak_rss_mb
 from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, train_base
+from .training import load_kernels
 from .study import load_study
 
 __all__ = ["bench", "step_breakdown_ms"]
@@ -115,9 +118,12 @@ def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
     config = TrainingConfig().smoke() if smoke else TrainingConfig()
     tasks = Task.from_study(study, config.max_samples)
     names = resolve(methods)
+    kernels_s = load_kernels(tasks[0].input_channels)
+    _say(f"fast engine's kernels loaded in {kernels_s:.1f} s")
     start = time.perf_counter()
     base = train_base(tasks[0], config, TrialSeeds(seed, 0).torch("base"))
-    out = {"base_training_s": round(time.perf_counter() - start, 2), "methods": {}}
+    out = {"base_training_s": round(time.perf_counter() - start, 2), "methods": {},
+           "kernel_load_s": round(kernels_s, 2)}
     _say(f"base training: {out['base_training_s']} s")
     live = inference_benchmark(base)  # per-sample, state carried on: what `live` does per frame
     out["live_inference_khz"], out["live_inference_p99_us"] = live["rate_khz"], live["p99_us"]

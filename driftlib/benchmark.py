@@ -115,17 +115,24 @@ class GridResult:
 
 
 def configure_torch() -> None:
-    """One thread per process, and denormal floats flushed to zero.
+    """One thread per process (torch's and the BLAS libraries'), and denormal floats flushed to zero.
 
     Late in training, Adam's second moments and some LSTM activations fall
     into the denormal range, where a CPU computes 2-3x slower. Flushing them
     changes nothing at the precision RMSE is reported at, and both engines
-    run under the same setting.
+    run under the same setting. The compiled step's matrix products go to
+    scipy's OpenBLAS, whose pool starts one thread per core: beside another
+    trial's process those threads wait on each other and a step takes twice
+    as long (0.78 against 1.5 ms measured with a second process busy), so
+    every pool that is loaded is held to one thread (threadpoolctl).
     """
+    import scipy.linalg.cython_blas  # noqa: F401  (loads the OpenBLAS numba calls, so it is limited too)
     import torch
+    from threadpoolctl import threadpool_limits
 
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
+    threadpool_limits(limits=1)
 
 
 def _rows(method, trial, res, tasks, random_rmse):

@@ -69,13 +69,15 @@ def network_forward(x, lengths, rows, flat, sizes, dims, h, c, acts, tanh_c):
     n_seq, steps = x.shape[0], x.shape[1]
     xg = np.empty((n_seq, steps, 4 * hidden), np.float32)
     bias = b_ih + b_hh
+    w_in = np.ascontiguousarray(w_ih.T)  # (C, 4H): the inner loop runs along a row
     for b in range(n_seq):
         for t in range(lengths[b]):
-            for j in range(4 * hidden):
-                s = bias[j]
-                for k in range(n_in):
-                    s += w_ih[j, k] * x[b, t, k]
-                xg[b, t, j] = s
+            row = xg[b, t]
+            row[:] = bias
+            for k in range(n_in):
+                xk = x[b, t, k]
+                for j in range(4 * hidden):
+                    row[j] += w_in[k, j] * xk
     lstm_forward(xg, w_hh, lengths, h, c, acts, tanh_c)
     n_rows = rows.shape[0]
     h_flat = h.reshape((n_seq * steps, hidden))
@@ -121,14 +123,19 @@ def _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, train_dynami
     """
     n_rows, width = hid.shape
     dhid = np.empty((n_rows, width), np.float32)
+    if train_dynamic:
+        g_b1[:] = np.float32(0.0)
+    # (numba's np.sum(axis=0) is ~6x slower than summing in the loop that makes the rows)
     for r in range(n_rows):
         for j in range(width):
-            dhid[r, j] = dout[r] * w2[j] if hid[r, j] > 0 else np.float32(0.0)
+            d = dout[r] * w2[j] if hid[r, j] > 0 else np.float32(0.0)
+            dhid[r, j] = d
+            if train_dynamic:
+                g_b1[j] += d
     if train_dynamic:
         g_w2[:] = np.dot(hid.T, dout)
         g_b2[0] = np.sum(dout)
         g_w1[:, :] = np.dot(dhid.T, feats)
-        g_b1[:] = np.sum(dhid, axis=0)
     return dhid
 
 
@@ -170,12 +177,13 @@ def network_step(x, lengths, rows, y, grad_scale, n_current, previous_out, lwf, 
     # Linear(16, 64) and its ReLU.
     dfeats = np.dot(dhid, w1)
     n_rows = rows.shape[0]
+    g_blin[:] = np.float32(0.0)
     for r in range(n_rows):
         for j in range(features):
             if feats[r, j] <= 0:
                 dfeats[r, j] = np.float32(0.0)
+            g_blin[j] += dfeats[r, j]
     g_lin[:, :] = np.dot(dfeats.T, h_rows)
-    g_blin[:] = np.sum(dfeats, axis=0)
     # Through time.
     dh_rows = np.dot(dfeats, w_lin)
     n_seq, steps = x.shape[0], x.shape[1]
@@ -192,7 +200,8 @@ def network_step(x, lengths, rows, y, grad_scale, n_current, previous_out, lwf, 
         # dW_hh = sum_t dgates_t h_{t-1}^T (h_{-1} = 0): one product per sequence.
         g_hh += np.dot(dgates[b, 1:length].T, h[b, :length - 1])
         g_ih += np.dot(dgates[b, :length].T, x[b, :length])
-        g_bih += np.sum(dgates[b, :length], axis=0)
+        for t in range(length):
+            g_bih += dgates[b, t]
     g_bhh[:] = g_bih
     return loss
 

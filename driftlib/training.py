@@ -45,7 +45,7 @@ from torch import nn
 
 from .network import DriftNet, as_input
 
-__all__ = ["LossWeights", "Batches", "ReplayBuffer", "run_phase", "FlatAdam", "QuadraticAnchor"]
+__all__ = ["LossWeights", "Batches", "ReplayBuffer", "run_phase", "FlatAdam", "QuadraticAnchor", "load_kernels"]
 
 
 @dataclass(frozen=True)
@@ -440,3 +440,21 @@ def run_phase(net: DriftNet, current: Batches, *, epochs: int, train: str, optim
     _autograd_phase(net, current, replay, previous, epochs, optimizer, weights, on_epoch, previous_out,
                     penalty)
     return optimizer
+
+
+def load_kernels(input_channels: int = 1) -> float:
+    """Compile (first run) or load from numba's cache every kernel of the fast engine; seconds taken.
+
+    The first fast phase of a process pays this (about 1 s from the cache,
+    10-15 s to compile after a fresh clone); a benchmark calls it first so
+    that its timings are the training's.
+    """
+    import time
+
+    start = time.perf_counter()
+    net = DriftNet.create(0, input_channels)
+    batches = Batches(np.zeros((8, input_channels)), np.zeros(8), batch_size=4)
+    previous = DriftNet.create(1, input_channels)
+    for train in ("dynamic", "all"):
+        run_phase(net, batches, epochs=1, train=train, replay=batches, previous=previous)
+    return time.perf_counter() - start

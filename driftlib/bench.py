@@ -66,7 +66,8 @@ def step_breakdown_ms(net, steps: int = 300) -> dict:
     The parts of the plain autograd step of ``rr_no_adaptive``/``finetune``:
     the LSTM's forward and backward alone, the MLP's (LSTM features to
     angle) alone, Adam's update, and whole steps without and with a replay
-    batch.
+    batch; then the fast engine's compiled step (loss, gradient and flat
+    Adam update of the whole network), without and with a replay batch.
     """
     import torch
 
@@ -103,7 +104,32 @@ def step_breakdown_ms(net, steps: int = 300) -> dict:
     step(False)
     out["adam_step"] = timed(optimizer.step)
     out["step"], out["step_with_replay"] = timed(lambda: step(False)), timed(lambda: step(True))
+    for replay in (False, True):  # the fast engine's compiled step, and its Adam update
+        flat_step = _compiled_step(net, x, y, replay)
+        out["compiled_step_with_replay" if replay else "compiled_step"] = timed(flat_step)
     return out
+
+
+def _compiled_step(net, x, y, replay: bool):
+    """One whole-network step of the fast engine as a callable (loss, gradient, Adam update)."""
+    import numpy as np
+
+    from .network_kernel import network_step, parameter_sizes
+    from .training import FlatAdam, _flat_parameters, _network_dims, _Sequences
+
+    xs, ys = ([x, x], [y, y]) if replay else ([x], [y])
+    seq = _Sequences(xs, ys, [2.0 / len(x)] * len(xs), net.static.lstm.hidden_size)
+    flat = _flat_parameters(net)
+    adam = FlatAdam.over(flat, flat.clone())
+    dims = _network_dims(net)
+    sizes, flat_np, grad_np = parameter_sizes(net), flat.numpy(), adam.grad.numpy()
+
+    def step():
+        network_step(seq.x, seq.lengths, seq.rows, seq.y, seq.grad_scale, seq.n_current, seq.previous_out,
+                     0.0, flat_np, grad_np, sizes, dims, True, *seq.buffers(), seq.dh, seq.dgates)
+        adam.step()
+
+    return step
 
 
 def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,

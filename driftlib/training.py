@@ -307,6 +307,13 @@ class _Sequences:
         return self.h, self.c, self.acts, self.tanh_c
 
 
+def _network_dims(net) -> np.ndarray:
+    """(LSTM hidden units, input channels, static features, dynamic hidden units) of a DriftNet."""
+    lstm = net.static.lstm
+    return np.array([lstm.hidden_size, lstm.input_size, net.static.linear.out_features,
+                     net.dynamic.hidden.out_features], dtype=np.int64)
+
+
 def _flat_parameters(net) -> torch.Tensor:
     return torch.cat([p.detach().reshape(-1) for p in net.parameters()]).clone()
 
@@ -330,9 +337,8 @@ def _fast_network_phase(net, current, replay, previous, epochs, optimizer_args, 
     sizes = parameter_sizes(net)
     n_static = int(sum(p.numel() for p in net.static.parameters()))
     n_train = n_static if train == "static" else int(sizes.sum())
-    lstm, dynamic = net.static.lstm, net.dynamic
-    dims = np.array([lstm.hidden_size, lstm.input_size, net.static.linear.out_features,
-                     dynamic.hidden.out_features], dtype=np.int64)
+    lstm = net.static.lstm
+    dims = _network_dims(net)
     flat = _flat_parameters(net)
     grad = torch.zeros_like(flat)
     adam = FlatAdam.over(flat[:n_train], grad[:n_train], **optimizer_args)

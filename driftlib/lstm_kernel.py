@@ -32,19 +32,19 @@ import numpy as np
 __all__ = ["lstm_forward", "lstm_backward"]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _sigmoid(x):
     return np.float32(1.0) / (np.float32(1.0) + np.exp(-x))
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _tanh(x):
     # tanh(x) = 2 sigmoid(2x) - 1: within 2e-7 of libm's tanhf (absolute; |tanh| <= 1)
     # at a quarter of its cost, which dominates the forward step.
     return np.float32(2.0) * _sigmoid(np.float32(2.0) * x) - np.float32(1.0)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def lstm_forward(xg, w_hh, lengths, h, c, acts, tc):
     """Run the recurrence; fill ``h``, ``c``, ``acts`` (gates after activation) and ``tc = tanh(c)``.
 
@@ -80,7 +80,7 @@ def lstm_forward(xg, w_hh, lengths, h, c, acts, tc):
                 h_prev[k] = o * tanh_c
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def lstm_backward(dh, w_hh, lengths, c, acts, tc, dgates):
     """Back-propagate through time; fill ``dgates`` (B, T, 4H), the gradient at the gates' inputs.
 

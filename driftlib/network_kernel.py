@@ -28,7 +28,7 @@ import numpy as np
 
 from .lstm_kernel import lstm_backward, lstm_forward
 
-__all__ = ["parameter_sizes", "network_forward", "network_step", "dynamic_step"]
+__all__ = ["parameter_sizes", "network_forward", "network_step", "dynamic_step", "adam_update"]
 
 
 def parameter_sizes(net) -> np.ndarray:
@@ -36,7 +36,7 @@ def parameter_sizes(net) -> np.ndarray:
     return np.array([p.numel() for _, p in net.named_parameters()], dtype=np.int64)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _split(flat, sizes, hidden, n_in, features, width):
     """The ten parameter tensors as views into ``flat``."""
     ends = np.cumsum(sizes)
@@ -49,7 +49,7 @@ def _split(flat, sizes, hidden, n_in, features, width):
             flat[starts[8]:ends[8]], flat[starts[9]:ends[9]])
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _add_bias_relu(z, bias):
     """z <- max(z + bias, 0), in place, row by row."""
     for r in range(z.shape[0]):
@@ -58,7 +58,7 @@ def _add_bias_relu(z, bias):
             z[r, j] = v if v > 0 else np.float32(0.0)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def network_forward(x, lengths, rows, flat, sizes, dims, h, c, acts, tanh_c):
     """Angles (deg) of the ``rows`` of the padded sequences ``x`` (B, T, C); fills the LSTM's buffers.
 
@@ -92,7 +92,7 @@ def network_forward(x, lengths, rows, flat, sizes, dims, h, c, acts, tanh_c):
     return h_rows, feats, hid, out
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _output_gradient(out, y, grad_scale, n_current, previous_out, lwf):
     """The loss (sum of its weighted terms) and its gradient at every row's output.
 
@@ -115,7 +115,7 @@ def _output_gradient(out, y, grad_scale, n_current, previous_out, lwf):
     return dout, loss
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, train_dynamic):
     """Back through Linear(256, 1) and the ReLU: the gradient at the hidden layer's input.
 
@@ -139,7 +139,7 @@ def _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, train_dynami
     return dhid
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def dynamic_step(feats, y, grad_scale, n_current, previous_out, lwf, flat, grad, features, width):
     """Loss and gradient of the dynamic part alone, on fixed static features (N, 64).
 
@@ -158,7 +158,7 @@ def dynamic_step(feats, y, grad_scale, n_current, previous_out, lwf, flat, grad,
     return loss
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def network_step(x, lengths, rows, y, grad_scale, n_current, previous_out, lwf, flat, grad, sizes, dims,
                  train_dynamic, h, c, acts, tanh_c, dh, dgates):
     """Loss of one step (the sum of its weighted terms) and its gradient into ``grad``.
@@ -205,3 +205,21 @@ def network_step(x, lengths, rows, y, grad_scale, n_current, previous_out, lwf, 
     g_bhh[:] = g_bih
     return loss
 
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def adam_update(param, grad, m, v, step, lr, beta1, beta2, eps, weight_decay):
+    """One step of ``torch.optim.Adam`` (L2 weight decay, no amsgrad) over flat vectors, in place.
+
+    ``step`` counts from 1 (the bias corrections). The arithmetic is torch's,
+    in its order: g += wd * p; m += (g - m)(1 - b1); v = b2 v + (1 - b2) g^2;
+    p -= lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps).
+    """
+    step_size = np.float32(lr / (1.0 - beta1 ** step))
+    correction = np.float32(np.sqrt(1.0 - beta2 ** step))
+    keep_m, keep_v = np.float32(1.0 - beta1), np.float32(1.0 - beta2)
+    b2, decay, eps32 = np.float32(beta2), np.float32(weight_decay), np.float32(eps)
+    for k in range(param.shape[0]):
+        g = grad[k] + decay * param[k]
+        m[k] += (g - m[k]) * keep_m
+        v[k] = v[k] * b2 + keep_v * g * g
+        param[k] -= step_size * (m[k] / (np.sqrt(v[k]) / correction + eps32))

@@ -143,8 +143,9 @@ def _autograd_phase(net, current, replay, previous, epochs, optimizer, weights, 
 class FlatAdam:
     """``torch.optim.Adam`` (L2 weight decay, no amsgrad) over one flat vector.
 
-    Parameters are views into ``self.param``, so one update is a handful of
-    vector operations whatever the number of tensors.
+    Parameters are views into ``self.param``, so one update is one compiled
+    pass over the vector (:func:`driftlib.network_kernel.adam_update`)
+    whatever the number of tensors.
     """
 
     def __init__(self, tensors, lr=1e-3, betas=(0.9, 0.999), eps=1e-8, weight_decay=0.0,
@@ -176,18 +177,11 @@ class FlatAdam:
 
     @torch.no_grad()
     def step(self):
-        beta1, beta2 = self.betas
+        from .network_kernel import adam_update
+
         self.step_count += 1
-        g = self.grad
-        if self.weight_decay:
-            g.add_(self.param, alpha=self.weight_decay)  # L2 decay, as torch's Adam
-        self.m.lerp_(g, 1 - beta1)
-        self.v.mul_(beta2).addcmul_(g, g, value=1 - beta2)
-        bias1 = 1 - beta1 ** self.step_count
-        bias2_sqrt = (1 - beta2 ** self.step_count) ** 0.5
-        # numpy's sqrt: torch's vectorised one is ~10x slower where v is 0 (a dead unit's moments).
-        denom = torch.from_numpy(np.sqrt(self.v.numpy())).div_(bias2_sqrt).add_(self.eps)
-        self.param.addcdiv_(self.m, denom, value=-self.lr / bias1)
+        adam_update(self.param.numpy(), self.grad.numpy(), self.m.numpy(), self.v.numpy(), self.step_count,
+                    self.lr, self.betas[0], self.betas[1], self.eps, self.weight_decay)
 
 
 def _adam_state(optimizer, params):

@@ -154,6 +154,8 @@ class MethodResult:
     # (driftlib.saved_model): {"model", "state", "buffer", "gate"}; None for
     # methods whose prediction is not one network's (the input corrections).
     final: dict | None = None
+    # Routed methods: after task i, the task whose model read each test recording j.
+    routes: list = field(default_factory=list)
 
 
 class TrialSeeds:

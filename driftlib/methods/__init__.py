@@ -26,7 +26,7 @@ from .registry import (get_method, method_color, method_label, method_names, reg
 from .base import ContinualMethod, Context, InputCorrection, Method
 
 # The built-in methods register themselves on import, in this order.
-from . import paper, finetune, joint, rezero, linear_recal, ot_map, ewc  # noqa: E402,F401
+from . import paper, finetune, joint, rezero, linear_recal, ot_map, ewc, routed  # noqa: E402,F401
 
 PAPER_METHODS = ("baseline", "tl", "rr_no_adaptive", "cl")
 

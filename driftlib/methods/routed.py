@@ -1,0 +1,148 @@
+"""``driftlib``: one expert per session, each recording routed to its session by a signature.
+
+Why: right after learning a session, the paper's networks err far less on
+it than the final model does (one shared model serves every session, so
+each adaptation moves it away from the earlier ones). Keeping one small
+expert per session removes that forgetting; the question becomes which
+expert to use for an unlabelled recording, which :mod:`driftlib.signature`
+answers from the voltage alone (pulse levels above rest, resting level,
+pulse period).
+
+Components, each of which an ablation removes (registered beside it):
+
+- ``experts``: one expert per session (off: a single model adapted session
+  after session, which is ``tl``);
+- ``routing``: each recording read by the expert of its nearest session
+  (off: the latest session's expert reads everything);
+- ``naive_base``: the base session is read by the naive model, the best
+  model there (off: by the paper's base model);
+- ``warm_start``: a new expert starts from the expert of the known session
+  nearest to it (off: from the paper's base model);
+- ``layers="all"``: an expert trains the whole network (``"dynamic"``:
+  only TL's dynamic part).
+"""
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..network import predict
+from ..signature import SignatureConfig, route, signature
+from ..strategies import MethodResult, epoch_logger, rmse_deg
+from ..training import Batches, LossWeights, run_phase
+from .base import Method
+from .registry import register
+
+__all__ = ["RoutedExperts"]
+
+
+@dataclass(frozen=True)
+class RoutedExperts(Method):
+    """driftlib's method: one expert network per session, recordings routed by a session signature.
+
+    Each new session trains a copy of the expert of the known session
+    nearest to it (by signature) on the session's training recording (MSE,
+    the paper's adaptation epochs, the whole network): that copy is the
+    session's expert. The base session's expert is the naive model. A recording is read by the expert of the known session
+    whose signature (:mod:`driftlib.signature`) is nearest to the
+    recording's own; so at test time and on a live stream no session
+    identity is needed. Source: this project (issue 11); experts-with-a-
+    router is the "expert gate" idea of Aljundi et al. 2017 with a physical
+    signature in place of autoencoders. Labels: the whole training recording
+    of each new session, as the paper's method.
+    """
+
+    name: str = "driftlib"
+    experts: bool = True
+    routing: bool = True
+    naive_base: bool = True
+    # Chosen on validation splits of the training recordings of the twin's
+    # default study and Berkeley 2.27 (driftlib.validation.sweep, last 25 %,
+    # 1 trial; geometric mean of the drifted RMSE over the two): from the
+    # base, dynamic part 4.57; warm start 4.89; whole network 4.04; warm
+    # start and whole network 3.81.
+    warm_start: bool = True     # a new expert starts from the nearest known session's expert
+    layers: str = "all"         # what an expert trains: "all" or "dynamic" (TL's part)
+    signature_config: SignatureConfig = field(default_factory=SignatureConfig)
+    label: str = "driftlib (routed experts)"
+    color: str = "black"
+    source: str = "this project; expert gate after Aljundi et al. 2017"
+
+    def labelled_samples_per_session(self, config):
+        return config.max_samples
+
+    def __post_init__(self):
+        if self.layers not in ("dynamic", "all"):
+            raise ValueError(f"RoutedExperts.layers must be 'dynamic' or 'all', got {self.layers!r}")
+
+    def _train_expert(self, start, task, config, losses, t):
+        net = copy.deepcopy(start)
+        run_phase(net, Batches(task.train_voltage_v, task.train_angle_deg, config.batch_size),
+                  epochs=config.adapt_epochs, train=self.layers,
+                  optimizer_args={"lr": config.lr, "weight_decay": config.weight_decay},
+                  weights=LossWeights(1.0, 0.0, 0.0), engine=config.engine,
+                  on_epoch=epoch_logger(losses, t, "expert"))
+        return net
+
+    def _read(self, experts, signatures, latest, voltage_v):
+        if self.routing:
+            key = route(signature(voltage_v, self.signature_config), signatures, self.signature_config)
+        else:
+            key = latest
+        return key, predict(experts[key], voltage_v)
+
+    def run(self, tasks, config, shared, progress):
+        base, naive = shared.base(), shared.naive()
+        losses = list(shared.losses["base"]) + list(shared.losses["naive"])
+        experts = {0: naive if self.naive_base else base}
+        signatures = {0: signature(tasks[0].train_voltage_v, self.signature_config)}
+        seconds = [shared.seconds["base"] + shared.seconds["naive"]]
+        labelled = [len(tasks[0].train_angle_deg)]
+        n = len(tasks)
+        matrix = np.zeros((n, n))
+        routes = []
+        for t in range(n):
+            if t > 0:
+                start = time.perf_counter()
+                # Without per-session experts one model goes on adapting from the last one (tl).
+                if not self.experts:
+                    origin = experts[t - 1]
+                elif self.warm_start:
+                    origin = experts[route(signature(tasks[t].train_voltage_v, self.signature_config),
+                                           signatures, self.signature_config)]
+                else:
+                    origin = base
+                expert = self._train_expert(origin, tasks[t], config, losses, t)
+                if not self.experts:
+                    experts.clear()
+                    signatures.clear()
+                experts[t] = expert
+                signatures[t] = signature(tasks[t].train_voltage_v, self.signature_config)
+                seconds.append(time.perf_counter() - start)
+                labelled.append(len(tasks[t].train_angle_deg))
+            reads = [self._read(experts, signatures, t, task.test_voltage_v) for task in tasks]
+            matrix[t] = [rmse_deg(pred, task.test_angle_deg) for (_, pred), task in zip(reads, tasks)]
+            routes.append([key for key, _ in reads])
+            if t > 0:
+                progress(f"{self.name}: task {t} expert trained in {seconds[-1]:.1f} s, "
+                         f"RMSE on it {matrix[t, t]:.2f} deg")
+        right = sum(k == j for j, k in enumerate(routes[-1]))
+        progress(f"{self.name}: the final router sends {right} of {n} test recordings to their own session")
+        return MethodResult(self.name, matrix, [pred for _, pred in reads], losses, [], seconds, labelled,
+                            routes=routes)
+
+
+DRIFTLIB = register(RoutedExperts())
+register(RoutedExperts(name="driftlib_no_routing", routing=False,
+                       label="driftlib - routing (latest expert)", color="dimgray"))
+register(RoutedExperts(name="driftlib_no_experts", experts=False,
+                       label="driftlib - experts (one model)", color="silver"))
+register(RoutedExperts(name="driftlib_no_naive_base", naive_base=False,
+                       label="driftlib - naive base", color="darkgray"))
+register(RoutedExperts(name="driftlib_no_warm_start", warm_start=False,
+                       label="driftlib - warm start", color="gainsboro"))
+register(RoutedExperts(name="driftlib_dynamic_only", layers="dynamic",
+                       label="driftlib - whole-network experts", color="lightgray"))

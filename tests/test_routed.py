@@ -1,0 +1,73 @@
+"""driftlib's routed experts and the session signature they route by."""
+import numpy as np
+import pytest
+
+from driftlib import signature as sig
+from driftlib.benchmark import configure_torch
+from driftlib.methods import get_method
+from driftlib.methods.routed import RoutedExperts
+from driftlib.strategies import SharedModels, Task, TrainingConfig, TrialSeeds
+from driftlib.study import load_study
+from tests.conftest import ROOT
+
+TINY = TrainingConfig().smoke()
+
+
+def test_distance_is_zero_for_itself_symmetric_and_refuses_other_channel_counts():
+    study = load_study(ROOT / "data" / "default")
+    a, b = (sig.signature(study.train[e].voltage_v) for e in ("0", "1"))
+    assert sig.distance(a, a) == 0.0
+    assert sig.distance(a, b) == pytest.approx(sig.distance(b, a)) and sig.distance(a, b) > 0
+    two = sig.signature(np.column_stack([study.train["0"].voltage_v] * 2))
+    with pytest.raises(ValueError, match="channels"):
+        sig.distance(a, two)
+
+
+def test_the_signature_finds_the_session_of_most_default_test_recordings():
+    """The gate's whole-distribution distance finds 3 of 9; the signature must do far better."""
+    study = load_study(ROOT / "data" / "default")
+    known = {e: sig.signature(study.train[e].voltage_v) for e in study.meta.experiments}
+    right = sum(sig.route(sig.signature(study.test[e].voltage_v), known) == e for e in study.meta.experiments)
+    assert right >= 7
+
+
+@pytest.fixture(scope="module")
+def runs(small_study):
+    configure_torch()
+    tasks = Task.from_study(load_study(small_study))
+    shared = SharedModels(tasks, TINY, TrialSeeds(3))
+    out = {name: get_method(name).run(tasks, TINY, shared, lambda m: None)
+           for name in ("driftlib", "tl", "baseline")}
+    one_model = RoutedExperts(name="one_model", experts=False, naive_base=False, layers="dynamic")
+    out["one_model"] = one_model.run(tasks, TINY, shared, lambda m: None)
+    return tasks, out
+
+
+def test_one_model_from_the_base_training_the_dynamic_part_is_tl(runs):
+    _, res = runs
+    np.testing.assert_array_equal(res["one_model"].rmse_matrix, res["tl"].rmse_matrix)
+
+
+def test_before_any_adaptation_everything_is_read_by_the_naive_model(runs):
+    _, res = runs
+    np.testing.assert_array_equal(res["driftlib"].rmse_matrix[0], res["baseline"].rmse_matrix[0])
+    assert res["driftlib"].routes[0] == [0] * len(res["driftlib"].routes[0])
+
+
+def test_a_session_routed_to_its_own_expert_is_not_forgotten(runs):
+    tasks, res = runs
+    r = res["driftlib"]
+    final = r.rmse_matrix[-1]
+    for j, key in enumerate(r.routes[-1]):
+        if key == j:
+            assert final[j] == r.rmse_matrix[j, j]
+    assert len(r.routes) == len(tasks)
+
+
+def test_ablations_are_registered_and_differ_from_the_method():
+    full = get_method("driftlib")
+    assert isinstance(full, RoutedExperts)
+    for name, flag in (("driftlib_no_routing", "routing"), ("driftlib_no_experts", "experts"),
+                       ("driftlib_no_naive_base", "naive_base"), ("driftlib_no_warm_start", "warm_start")):
+        assert getattr(full, flag) and not getattr(get_method(name), flag)
+    assert full.layers == "all" and get_method("driftlib_dynamic_only").layers == "dynamic"

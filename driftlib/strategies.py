@@ -245,6 +245,16 @@ class SharedModels:
         """The naive model (the paper's baseline)."""
         return self._get("naive", train_naive)
 
+    def memo(self, key, make):
+        """``make()`` once per trial for ``key``: what several methods of a trial train alike.
+
+        E.g. the experts of ``driftlib`` and of its ablation that only reads
+        them differently. ``key`` must say everything the result depends on.
+        """
+        if key not in self._models:
+            self._models[key] = make()
+        return self._models[key]
+
 
 def run_method(method, tasks: list[Task], config: TrainingConfig, seed: int, trial: int = 0,
                base: DriftNet | None = None, progress=None, shared: SharedModels | None = None

@@ -37,7 +37,7 @@ def runs(small_study):
     tasks = Task.from_study(load_study(small_study))
     shared = SharedModels(tasks, TINY, TrialSeeds(3))
     out = {name: get_method(name).run(tasks, TINY, shared, lambda m: None)
-           for name in ("driftlib", "tl", "baseline")}
+           for name in ("driftlib", "driftlib_no_routing", "tl", "baseline")}
     one_model = RoutedExperts(name="one_model", experts=False, naive_base=False, layers="dynamic")
     out["one_model"] = one_model.run(tasks, TINY, shared, lambda m: None)
     return tasks, out
@@ -71,3 +71,15 @@ def test_ablations_are_registered_and_differ_from_the_method():
                        ("driftlib_no_naive_base", "naive_base"), ("driftlib_no_warm_start", "warm_start")):
         assert getattr(full, flag) and not getattr(get_method(name), flag)
     assert full.layers == "all" and get_method("driftlib_dynamic_only").layers == "dynamic"
+
+
+def test_the_routing_ablation_reads_the_same_experts(runs):
+    """Trained once per trial (SharedModels.memo): where driftlib routes a session to itself,
+    the ablation's reading of it with the latest expert is the same number."""
+    _, res = runs
+    full, latest = res["driftlib"], res["driftlib_no_routing"]
+    assert full.train_seconds == latest.train_seconds
+    for t, keys in enumerate(full.routes):
+        assert latest.routes[t] == [t] * len(keys)
+        if keys[t] == t:
+            assert full.rmse_matrix[t, t] == latest.rmse_matrix[t, t]

@@ -87,51 +87,58 @@ class RoutedExperts(Method):
                   on_epoch=epoch_logger(losses, t, "expert"))
         return net
 
-    def _read(self, experts, signatures, latest, voltage_v):
-        if self.routing:
-            key = route(signature(voltage_v, self.signature_config), signatures, self.signature_config)
-        else:
-            key = latest
-        return key, predict(experts[key], voltage_v)
+    def _train_experts(self, tasks, config, shared):
+        """Every session's expert and signature, with the training log and seconds per task.
 
-    def run(self, tasks, config, shared, progress):
+        Without per-session experts, "expert" ``t`` is the one model as it
+        stands after task ``t``.
+        """
         base, naive = shared.base(), shared.naive()
         losses = list(shared.losses["base"]) + list(shared.losses["naive"])
         experts = {0: naive if self.naive_base else base}
         signatures = {0: signature(tasks[0].train_voltage_v, self.signature_config)}
         seconds = [shared.seconds["base"] + shared.seconds["naive"]]
-        labelled = [len(tasks[0].train_angle_deg)]
+        for t in range(1, len(tasks)):
+            start = time.perf_counter()
+            if not self.experts:
+                origin = experts[t - 1]
+            elif self.warm_start:
+                origin = experts[route(signature(tasks[t].train_voltage_v, self.signature_config),
+                                       signatures, self.signature_config)]
+            else:
+                origin = base
+            experts[t] = self._train_expert(origin, tasks[t], config, losses, t)
+            signatures[t] = signature(tasks[t].train_voltage_v, self.signature_config)
+            seconds.append(time.perf_counter() - start)
+        return experts, signatures, losses, seconds
+
+    def _reader(self, signatures, t: int, voltage_v) -> int:
+        """Which expert reads a recording after task ``t``."""
+        if not (self.experts and self.routing):
+            return t
+        known = {k: signatures[k] for k in range(t + 1)}
+        return route(signature(voltage_v, self.signature_config), known, self.signature_config)
+
+    def run(self, tasks, config, shared, progress):
+        # The ablation that only reads the experts differently trains the same ones: train them once.
+        key = ("routed_experts", self.experts, self.naive_base, self.warm_start, self.layers,
+               self.signature_config)
+        experts, signatures, losses, seconds = shared.memo(
+            key, lambda: self._train_experts(tasks, config, shared))
         n = len(tasks)
         matrix = np.zeros((n, n))
-        routes = []
+        routes, predictions = [], []
         for t in range(n):
+            routes.append([self._reader(signatures, t, task.test_voltage_v) for task in tasks])
+            predictions = [predict(experts[k], task.test_voltage_v) for k, task in zip(routes[-1], tasks)]
+            matrix[t] = [rmse_deg(pred, task.test_angle_deg) for pred, task in zip(predictions, tasks)]
             if t > 0:
-                start = time.perf_counter()
-                # Without per-session experts one model goes on adapting from the last one (tl).
-                if not self.experts:
-                    origin = experts[t - 1]
-                elif self.warm_start:
-                    origin = experts[route(signature(tasks[t].train_voltage_v, self.signature_config),
-                                           signatures, self.signature_config)]
-                else:
-                    origin = base
-                expert = self._train_expert(origin, tasks[t], config, losses, t)
-                if not self.experts:
-                    experts.clear()
-                    signatures.clear()
-                experts[t] = expert
-                signatures[t] = signature(tasks[t].train_voltage_v, self.signature_config)
-                seconds.append(time.perf_counter() - start)
-                labelled.append(len(tasks[t].train_angle_deg))
-            reads = [self._read(experts, signatures, t, task.test_voltage_v) for task in tasks]
-            matrix[t] = [rmse_deg(pred, task.test_angle_deg) for (_, pred), task in zip(reads, tasks)]
-            routes.append([key for key, _ in reads])
-            if t > 0:
-                progress(f"{self.name}: task {t} expert trained in {seconds[-1]:.1f} s, "
+                progress(f"{self.name}: task {t} expert trained in {seconds[t]:.1f} s, "
                          f"RMSE on it {matrix[t, t]:.2f} deg")
         right = sum(k == j for j, k in enumerate(routes[-1]))
-        progress(f"{self.name}: the final router sends {right} of {n} test recordings to their own session")
-        return MethodResult(self.name, matrix, [pred for _, pred in reads], losses, [], seconds, labelled,
+        progress(f"{self.name}: the final model reads {right} of {n} test recordings with their own session's expert")
+        labelled = [len(task.train_angle_deg) for task in tasks]
+        return MethodResult(self.name, matrix, predictions, list(losses), [], list(seconds), labelled,
                             routes=routes)
 
 

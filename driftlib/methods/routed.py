@@ -28,6 +28,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import pandas as pd
 
 from ..network import predict
 from ..signature import SignatureConfig, route, signature
@@ -36,7 +37,7 @@ from ..training import Batches, LossWeights, run_phase
 from .base import Method
 from .registry import register
 
-__all__ = ["RoutedExperts"]
+__all__ = ["RoutedExperts", "routing_table"]
 
 
 @dataclass(frozen=True)
@@ -141,6 +142,38 @@ class RoutedExperts(Method):
         return MethodResult(self.name, matrix, predictions, list(losses), [], list(seconds), labelled,
                             routes=routes)
 
+
+
+def routing_table(result: MethodResult, tasks, reference: MethodResult | None = None) -> pd.DataFrame:
+    """Which session's expert read each test recording at the end, and what it cost.
+
+    One row per test recording: its session (task and experiment), the
+    session whose expert read it, whether that is its own, the final RMSE,
+    the RMSE right after its own session was learnt (``R[j][j]``), and with
+    ``reference`` (another method's result on the same tasks) that method's
+    final RMSE beside it.
+
+    Example
+    -------
+    >>> from driftlib.strategies import MethodResult
+    >>> import numpy as np
+    >>> class T:  # two sessions; the final model read recording 1 with session 0's expert
+    ...     def __init__(self, e): self.experiment = e
+    >>> res = MethodResult("driftlib", np.array([[1.0, 5.0], [1.0, 4.0]]), [], [], [], [0, 0], [0, 0],
+    ...                    routes=[[0, 0], [0, 0]])
+    >>> routing_table(res, [T("a"), T("b")])[["experiment", "read_by", "own_expert"]].values.tolist()
+    [['a', 'a', True], ['b', 'a', False]]
+    """
+    final = result.routes[-1]
+    rows = []
+    for j, task in enumerate(tasks):
+        row = {"task": j, "experiment": task.experiment, "read_by": tasks[final[j]].experiment,
+               "own_expert": final[j] == j, "rmse_final_deg": float(result.rmse_matrix[-1, j]),
+               "rmse_after_own_session_deg": float(result.rmse_matrix[j, j])}
+        if reference is not None:
+            row[f"{reference.method}_final_deg"] = float(reference.rmse_matrix[-1, j])
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 DRIFTLIB = register(RoutedExperts())
 register(RoutedExperts(name="driftlib_no_routing", routing=False,

@@ -195,6 +195,17 @@ def _adam_state(optimizer, params):
     return m, v, steps.pop()
 
 
+def _schedule(epochs: int, n_current: int, n_replay: int):
+    """Per epoch, the (current batch, replay batch) index pair of each step, as the plain loop pairs them.
+
+    Replay batches cycle on across epochs: step s (counted from 0 over the
+    phase) takes replay batch ``s mod n_replay`` (0 when there is none).
+    """
+    for epoch in range(epochs):
+        first = epoch * n_current
+        yield epoch, [(i, (first + i) % n_replay if n_replay else 0) for i in range(n_current)]
+
+
 @torch.no_grad()
 def _fast_dynamic_phase(net, current, replay, previous_out, epochs, optimizer_args, weights,
                         on_epoch):
@@ -229,22 +240,19 @@ def _fast_dynamic_phase(net, current, replay, previous_out, epochs, optimizer_ar
         return (torch.cat(parts_f).numpy(), torch.cat(parts_y).numpy(), torch.cat(grad_scale).numpy(), n,
                 np.ascontiguousarray(previous, np.float32))
 
-    # Replay batch k goes with step s: k = s mod n_rep, so (i, k) pairs repeat.
+    # (i, k) pairs repeat across epochs, so their stacked inputs are made once.
     pairs = {}
     params = [dyn.hidden.weight, dyn.hidden.bias, dyn.out.weight, dyn.out.bias]
     adam = FlatAdam(params, **optimizer_args)
     flat, grad = adam.param.numpy(), adam.grad.numpy()
     lwf = float(weights.lwf) if previous_out is not None else 0.0
     features, width = dyn.hidden.in_features, dyn.hidden.out_features
-    step = 0
-    for epoch in range(epochs):
+    for epoch, steps in _schedule(epochs, n_cur, n_rep):
         total = 0.0
-        for i in range(n_cur):
-            key = (i, step % n_rep if n_rep else 0)
+        for key in steps:
             if key not in pairs:
                 pairs[key] = stack(*key)
             f_all, y_all, grad_scale, n, previous = pairs[key]
-            step += 1
             total += dynamic_step(f_all, y_all, grad_scale, n, previous, lwf, flat, grad, features, width)
             adam.step()
         if on_epoch:
@@ -346,11 +354,10 @@ def _fast_network_phase(net, current, replay, previous, epochs, optimizer_args, 
     n_cur = len(current)
     n_rep = len(replay) if replay is not None else 0
     pairs = {}
-    step = 0
-    for epoch in range(epochs):
+    for epoch, steps in _schedule(epochs, n_cur, n_rep):
         total = 0.0
-        for i in range(n_cur):
-            key = (i, step % n_rep if n_rep else 0)
+        for key in steps:
+            i = key[0]
             if key not in pairs:
                 xs, ys = [current.x[i]], [current.y[i]]
                 scales = [2.0 * weights.current / len(current.x[i])]
@@ -362,7 +369,6 @@ def _fast_network_phase(net, current, replay, previous, epochs, optimizer_args, 
                     out = network_forward(seq.x, seq.lengths, seq.rows, previous_np, sizes, dims, *seq.buffers())[3]
                     seq.previous_out[:] = out[:seq.n_current]
             seq = pairs[key]
-            step += 1
             total += network_step(seq.x, seq.lengths, seq.rows, seq.y, seq.grad_scale, seq.n_current,
                                   seq.previous_out, lwf, flat_np, grad_np, sizes, dims, train != "static",
                                   *seq.buffers(), seq.dh, seq.dgates)

@@ -37,7 +37,8 @@ def runs(small_study):
     tasks = Task.from_study(load_study(small_study))
     shared = SharedModels(tasks, TINY, TrialSeeds(3))
     out = {name: get_method(name).run(tasks, TINY, shared, lambda m: None)
-           for name in ("driftlib", "driftlib_no_routing", "tl", "baseline")}
+           for name in ("driftlib", "driftlib_no_routing", "tl", "baseline", "driftlib_label_free",
+                        "rezero")}
     one_model = RoutedExperts(name="one_model", experts=False, naive_base=False, layers="dynamic")
     out["one_model"] = one_model.run(tasks, TINY, shared, lambda m: None)
     return tasks, out
@@ -83,3 +84,22 @@ def test_the_routing_ablation_reads_the_same_experts(runs):
         assert latest.routes[t] == [t] * len(keys)
         if keys[t] == t:
             assert full.rmse_matrix[t, t] == latest.rmse_matrix[t, t]
+
+
+def test_the_label_free_mode_uses_no_label_and_is_rezero_when_only_the_base_is_labelled(runs):
+    tasks, res = runs
+    lf = res["driftlib_label_free"]
+    assert lf.labelled == [len(tasks[0].train_angle_deg)] + [0] * (len(tasks) - 1)
+    assert get_method("driftlib_label_free").labelled_samples_per_session(TINY) == 0
+    np.testing.assert_allclose(lf.rmse_matrix, res["rezero"].rmse_matrix, rtol=1e-6)
+    assert not np.allclose(lf.rmse_matrix[-1, 1:], res["baseline"].rmse_matrix[-1, 1:])
+
+
+def test_the_label_free_reading_ignores_an_offset_of_the_recording(small_study):
+    """Re-zeroing against the reading session's rest: a constant offset changes nothing."""
+    tasks = Task.from_study(load_study(small_study))
+    naive = SharedModels(tasks, TINY, TrialSeeds(3)).naive()
+    lf = get_method("driftlib_label_free")
+    v = tasks[1].test_voltage_v
+    np.testing.assert_allclose(lf._read({0: naive}, 0, tasks, v + 0.02), lf._read({0: naive}, 0, tasks, v),
+                               atol=1e-3)

@@ -6,20 +6,22 @@ comparison across datasets and ``reproduce --methods`` - no other edit.
 Adding a method is one new file that defines it and registers it, plus its
 import below (or an import in the user's own code).
 
-=================  ========================================  ==================
-name               what                                      labels / session
-=================  ========================================  ==================
-``baseline``       naive model, trained on the base only     0
-``tl``             Thuruthel et al. 2020 transfer learning   whole recording
-``rr_no_adaptive`` the paper's ablation (replay + LwF)       whole recording
-``cl``             the paper's method                        whole recording
-``finetune``       whole network per task (lower bound)      whole recording
-``joint``          all data so far (upper bound)             whole recording
-``rezero``         rest-offset removal                       0
-``linear_recal``   gain/offset map on one cycle              200
-``ot_map``         optimal-transport input map (Kim 2020)    0
-``ewc``            elastic weight consolidation              whole recording
-=================  ========================================  ==================
+========================  ========================================  ==================
+name                      what                                      labels / session
+========================  ========================================  ==================
+``baseline``              naive model, trained on the base only     0
+``tl``                    Thuruthel et al. 2020 transfer learning   whole recording
+``rr_no_adaptive``        the paper's ablation (replay + LwF)       whole recording
+``cl``                    the paper's method                        whole recording
+``finetune``              whole network per task (lower bound)      whole recording
+``joint``                 all data so far (upper bound)             whole recording
+``rezero``                rest-offset removal                       0
+``linear_recal``          gain/offset map on one cycle              200
+``ot_map``                optimal-transport input map (Kim 2020)    0
+``ewc``                   elastic weight consolidation              whole recording
+``driftlib``              routed experts, one per session           whole recording
+``driftlib_label_free``   its label-free mode (rest re-zeroing)     0
+========================  ========================================  ==================
 """
 from .registry import (get_method, method_color, method_label, method_names, register, registered,
                        resolve, unregister)

@@ -12,7 +12,7 @@ Example
 >>> resolve("tl,magic")
 Traceback (most recent call last):
 ...
-ValueError: unknown method 'magic'; expected 'all' or a comma-separated list of: baseline, tl, rr_no_adaptive, cl, finetune, joint, rezero, linear_recal, ot_map, ewc, driftlib, driftlib_no_routing, driftlib_no_experts, driftlib_no_naive_base, driftlib_no_warm_start, driftlib_dynamic_only
+ValueError: unknown method 'magic'; expected 'all' or a comma-separated list of: baseline, tl, rr_no_adaptive, cl, finetune, joint, rezero, linear_recal, ot_map, ewc, driftlib, driftlib_no_routing, driftlib_no_experts, driftlib_no_naive_base, driftlib_no_warm_start, driftlib_dynamic_only, driftlib_label_free
 """
 from __future__ import annotations
 

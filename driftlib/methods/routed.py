@@ -20,6 +20,15 @@ Components, each of which an ablation removes (registered beside it):
   nearest to it (off: from the paper's base model);
 - ``layers="all"``: an expert trains the whole network (``"dynamic"``:
   only TL's dynamic part).
+
+Its label-free mode (``label_free=True``, registered as
+``driftlib_label_free``) trains no expert for a new session (0 labelled
+samples): a recording is read by the expert of its nearest labelled session
+with its input moved so that its resting level matches that session's
+(:func:`~driftlib.methods.rezero.rest_level`). With only the base labelled,
+as in the benchmark's protocol, that is the naive model with re-zeroing, so
+its numbers equal ``rezero``'s (a test checks it); with several labelled
+sessions it re-zeroes against the nearest one instead of the base.
 """
 from __future__ import annotations
 
@@ -36,6 +45,7 @@ from ..strategies import MethodResult, epoch_logger, rmse_deg
 from ..training import Batches, LossWeights, run_phase
 from .base import Method
 from .registry import register
+from .rezero import rest_level
 
 __all__ = ["RoutedExperts", "routing_table"]
 
@@ -67,17 +77,21 @@ class RoutedExperts(Method):
     # start and whole network 3.81.
     warm_start: bool = True     # a new expert starts from the nearest known session's expert
     layers: str = "all"         # what an expert trains: "all" or "dynamic" (TL's part)
+    label_free: bool = False    # no expert for a new session; read re-zeroed by its nearest labelled one
+    rest_quantile: float = 0.1  # label-free: the fraction of a recording read as being at rest (as rezero)
     signature_config: SignatureConfig = field(default_factory=SignatureConfig)
     label: str = "driftlib (routed experts)"
     color: str = "black"
     source: str = "this project; expert gate after Aljundi et al. 2017"
 
     def labelled_samples_per_session(self, config):
-        return config.max_samples
+        return 0 if self.label_free else config.max_samples
 
     def __post_init__(self):
         if self.layers not in ("dynamic", "all"):
             raise ValueError(f"RoutedExperts.layers must be 'dynamic' or 'all', got {self.layers!r}")
+        if not 0 < self.rest_quantile < 1:
+            raise ValueError(f"RoutedExperts.rest_quantile must be in ]0, 1[, got {self.rest_quantile!r}")
 
     def _train_expert(self, start, task, config, losses, t):
         net = copy.deepcopy(start)
@@ -99,6 +113,8 @@ class RoutedExperts(Method):
         experts = {0: naive if self.naive_base else base}
         signatures = {0: signature(tasks[0].train_voltage_v, self.signature_config)}
         seconds = [shared.seconds["base"] + shared.seconds["naive"]]
+        if self.label_free:  # no labels after the base: the base session's expert is the only one
+            return experts, signatures, losses, seconds + [0.0] * (len(tasks) - 1)
         for t in range(1, len(tasks)):
             start = time.perf_counter()
             if not self.experts:
@@ -115,15 +131,25 @@ class RoutedExperts(Method):
 
     def _reader(self, signatures, t: int, voltage_v) -> int:
         """Which expert reads a recording after task ``t``."""
+        if self.label_free:
+            t = max(signatures)  # the latest labelled session (the base, in the benchmark's protocol)
         if not (self.experts and self.routing):
             return t
         known = {k: signatures[k] for k in range(t + 1)}
         return route(signature(voltage_v, self.signature_config), known, self.signature_config)
 
+    def _read(self, experts, k, tasks, voltage_v):
+        """Expert ``k``'s reading of a recording; label-free, re-zeroed against session ``k``'s rest."""
+        if self.label_free:
+            rest = rest_level(experts[k], tasks[k].train_voltage_v, self.rest_quantile)
+            voltage_v = np.asarray(voltage_v, float)
+            voltage_v = voltage_v - (rest_level(experts[k], voltage_v, self.rest_quantile) - rest)
+        return predict(experts[k], voltage_v)
+
     def run(self, tasks, config, shared, progress):
         # The ablation that only reads the experts differently trains the same ones: train them once.
         key = ("routed_experts", self.experts, self.naive_base, self.warm_start, self.layers,
-               self.signature_config)
+               self.label_free, self.signature_config)
         experts, signatures, losses, seconds = shared.memo(
             key, lambda: self._train_experts(tasks, config, shared))
         n = len(tasks)
@@ -131,14 +157,16 @@ class RoutedExperts(Method):
         routes, predictions = [], []
         for t in range(n):
             routes.append([self._reader(signatures, t, task.test_voltage_v) for task in tasks])
-            predictions = [predict(experts[k], task.test_voltage_v) for k, task in zip(routes[-1], tasks)]
+            predictions = [self._read(experts, k, tasks, task.test_voltage_v)
+                           for k, task in zip(routes[-1], tasks)]
             matrix[t] = [rmse_deg(pred, task.test_angle_deg) for pred, task in zip(predictions, tasks)]
-            if t > 0:
+            if t > 0 and not self.label_free:
                 progress(f"{self.name}: task {t} expert trained in {seconds[t]:.1f} s, "
                          f"RMSE on it {matrix[t, t]:.2f} deg")
         right = sum(k == j for j, k in enumerate(routes[-1]))
         progress(f"{self.name}: the final model reads {right} of {n} test recordings with their own session's expert")
-        labelled = [len(task.train_angle_deg) for task in tasks]
+        labelled = [len(task.train_angle_deg) if t == 0 or not self.label_free else 0
+                    for t, task in enumerate(tasks)]
         return MethodResult(self.name, matrix, predictions, list(losses), [], list(seconds), labelled,
                             routes=routes)
 
@@ -186,3 +214,5 @@ register(RoutedExperts(name="driftlib_no_warm_start", warm_start=False,
                        label="driftlib - warm start", color="gainsboro"))
 register(RoutedExperts(name="driftlib_dynamic_only", layers="dynamic",
                        label="driftlib - whole-network experts", color="lightgray"))
+register(RoutedExperts(name="driftlib_label_free", label_free=True,
+                       label="driftlib, label-free mode", color="olivedrab"))

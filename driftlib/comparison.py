@@ -1,9 +1,11 @@
 """One comparison across datasets: every registered method on several studies.
 
-:func:`prepare_studies` finds or imports the studies (the twin default and
-the public recordings, imported with :mod:`driftlib.datasets` where their
-folder exists), :func:`run_comparison` runs one grid per study (reusing a
-grid already saved with the same settings), and :func:`comparison_table`
+:func:`prepare_studies` finds, imports or simulates the studies (the twin
+default, the public recordings, imported with :mod:`driftlib.datasets`
+where their folder exists, and fresh twin studies ``twin_seed_<N>``: the
+twin simulated with seed N, seeds no setting was chosen on),
+:func:`run_comparison` runs one grid per study (reusing a grid already
+saved with the same settings), and :func:`comparison_table`
 reduces the per-study ``results.csv`` frames to one table, per study and
 method, of:
 
@@ -29,6 +31,8 @@ Example
 """
 from __future__ import annotations
 
+import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -43,7 +47,7 @@ from .strategies import Task
 from .study import load_study
 from .tables import registry_order
 
-__all__ = ["PUBLIC_STUDIES", "prepare_studies", "run_comparison", "comparison_table",
+__all__ = ["PUBLIC_STUDIES", "twin_seed", "prepare_studies", "run_comparison", "comparison_table",
            "format_comparison", "plot_comparison"]
 
 #: The public studies the comparison knows how to import: name -> (folder, what it is).
@@ -55,22 +59,46 @@ METRICS = ("drifted_rmse", "base_rmse", "bwt", "forgetting", "labelled_per_sessi
            "seconds_per_session")
 
 
+def twin_seed(name: str) -> int | None:
+    """The seed of a fresh twin study's name (``"twin_seed_7"`` -> 7); None for any other name.
+
+    >>> twin_seed("twin_seed_2027"), twin_seed("thuruthel")
+    (2027, None)
+    """
+    prefix = "twin_seed_"
+    if name.startswith(prefix) and name[len(prefix):].isdigit():
+        return int(name[len(prefix):])
+    return None
+
+
 def prepare_studies(default_dir, public_dir, out_dir, names=("default", *PUBLIC_STUDIES),
                     progress=stderr_line) -> dict[str, Path]:
-    """Study folders by name: ``default`` is ``default_dir``; public ones are imported into ``out_dir``.
+    """Study folders by name: ``default`` is ``default_dir``; the others are made in ``out_dir``.
 
-    A public study whose source folder is absent is left out with a message
-    saying so (the recordings are not part of the repository).
+    A public study is imported from ``public_dir``; one whose source folder
+    is absent is left out with a message saying so (the recordings are not
+    part of the repository). ``twin_seed_<N>`` is the twin's default
+    configuration simulated with seed ``N`` (:func:`driftlib.twin.simulate_study`).
     """
     from .datasets import BerkeleyConfig, ThuruthelConfig, import_berkeley, import_thuruthel
+    from .twin import TwinConfig, simulate_study
 
     studies, public_dir, out_dir = {}, Path(public_dir), Path(out_dir)
     for name in names:
         if name == "default":
             studies[name] = Path(default_dir)
             continue
+        seed = twin_seed(name)
+        if seed is not None:
+            target = out_dir / name
+            shutil.rmtree(target, ignore_errors=True)
+            simulate_study(TwinConfig(), seed=seed, out=target, name=name)
+            progress(f"{name}: the twin simulated with seed {seed} into {target}")
+            studies[name] = target
+            continue
         if name not in PUBLIC_STUDIES:
-            raise ValueError(f"unknown study {name!r}; expected 'default' or one of {list(PUBLIC_STUDIES)}")
+            raise ValueError(f"unknown study {name!r}; expected 'default', 'twin_seed_<N>' (N an integer) "
+                             f"or one of {list(PUBLIC_STUDIES)}")
         source = public_dir / PUBLIC_STUDIES[name][0]
         if not source.is_dir():
             progress(f"{name}: left out, its recordings are not at {source}")
@@ -89,8 +117,12 @@ def prepare_studies(default_dir, public_dir, out_dir, names=("default", *PUBLIC_
 
 
 def run_comparison(studies: dict, make_grid, tables_dir, reuse: dict | None = None,
-                   progress=stderr_line) -> dict[str, pd.DataFrame]:
+                   progress=stderr_line, methods: dict | None = None) -> dict[str, pd.DataFrame]:
     """``results`` of one grid per study; a study named in ``reuse`` reads/writes that folder.
+
+    ``methods`` (study name -> method names) runs a study with fewer
+    methods than its grid's (e.g. the fresh twin seeds with the paper's
+    methods and driftlib's only, to keep the run short).
 
     ``make_grid(study) -> GridConfig`` gives each loaded study its grid (a
     calibrated gate threshold depends on the study). The grid of study
@@ -104,6 +136,8 @@ def run_comparison(studies: dict, make_grid, tables_dir, reuse: dict | None = No
         study = load_study(path)
         ensure_base(study)
         grid: GridConfig = make_grid(study)
+        if name in (methods or {}):
+            grid = replace(grid, methods=tuple(methods[name]))
         tasks = Task.from_study(study, grid.training.max_samples)
         folder = Path((reuse or {}).get(name, Path(tables_dir) / "comparison" / name))
         progress(f"{name}: {len(tasks)} tasks, base {study.meta.base}, {grid.trials} trials "

@@ -68,3 +68,19 @@ def test_missing_public_recordings_are_left_out_with_a_reason(tmp_path, small_st
                                          progress=said.append)
     assert list(studies) == ["default"]
     assert len(said) == 2 and all("left out" in m for m in said)
+
+
+def test_a_fresh_twin_seed_is_simulated_and_can_run_fewer_methods(tmp_path, small_study):
+    import pytest
+
+    studies = comparison.prepare_studies(small_study, tmp_path / "none", tmp_path / "out",
+                                         names=("twin_seed_11",), progress=lambda m: None)
+    study = load_study(studies["twin_seed_11"])
+    assert study.meta.twin["seed"] == 11 and len(study.meta.experiments) == 9 and study.meta.base
+    with pytest.raises(ValueError, match="twin_seed_<N>"):
+        comparison.prepare_studies(small_study, tmp_path, tmp_path / "out", names=("twin_seed_x",))
+    grid = lambda s: GridConfig(methods=("baseline", "rezero"), trials=1, workers=1,
+                                training=TrainingConfig().smoke())
+    out = comparison.run_comparison({"small": small_study}, grid, tmp_path / "tables",
+                                    progress=lambda m: None, methods={"small": ("rezero",)})
+    assert set(out["small"].method) == {"random_init", "rezero"}

@@ -48,6 +48,11 @@ class GridConfig:
     cluster : address of a running Dask distributed scheduler to send the
         trials to (see :func:`execute_trials`); where trials run does not
         enter the manifest, since it does not change the numbers.
+    jobs_per_trial : each trial's methods are split over this many jobs
+        (:func:`split_methods`), so that with 5 trials on 2 processes the
+        last trial does not run alone on one core. Each job trains the
+        trial's shared models again (seeded the same, so identical); the
+        numbers do not depend on it, and it is not in the manifest.
     """
 
     methods: tuple = PAPER_METHODS
@@ -56,10 +61,11 @@ class GridConfig:
     workers: int = 2
     training: TrainingConfig = field(default_factory=TrainingConfig)
     cluster: str | None = None     # a Dask scheduler's address; None: the local process pool
+    jobs_per_trial: int = 2
 
     def __post_init__(self):
         object.__setattr__(self, "methods", resolve(self.methods))
-        for name in ("trials", "workers"):
+        for name in ("trials", "workers", "jobs_per_trial"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"GridConfig.{name} must be an integer >= 1, got {value!r}")
@@ -201,8 +207,12 @@ class GridProgress:
 
 
 def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, seed: int,
-              progress=print, models_dir=None, study_meta=None, events=None, progress_key=None) -> dict:
+              progress=print, models_dir=None, study_meta=None, events=None, progress_key=None,
+              random_init: bool = True) -> dict:
     """One trial of every method (names or objects); the shared models are trained once.
+
+    ``random_init``: include the rows of the untrained network's RMSE (a
+    trial split over several jobs has them in its first job only).
 
     With ``models_dir`` (and the study's ``study_meta``) each method's final
     model is saved to ``models_dir/<method>`` (:mod:`driftlib.saved_model`),
@@ -214,7 +224,8 @@ def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, se
     seeds = TrialSeeds(seed, trial)
     out = {"results": [], "predictions": [], "losses": [], "gate": [], "timings": []}
     random_rmse = random_init_rmse(tasks, seeds)
-    out["results"] += [("random_init", trial, j, "rmse", v) for j, v in enumerate(random_rmse)]
+    if random_init:
+        out["results"] += [("random_init", trial, j, "rmse", v) for j, v in enumerate(random_rmse)]
     shared = SharedModels(tasks, config, seeds)
     for method in methods:
         m = get_method(method) if isinstance(method, str) else method
@@ -298,6 +309,47 @@ def _method_seconds(part: dict) -> dict:
     return seconds
 
 
+def split_methods(methods, parts: int) -> list[tuple]:
+    """``methods`` over at most ``parts`` jobs, in their order within each, about equal in training time.
+
+    Methods that train no network (``labelled_samples_per_session`` 0 with
+    the paper's settings, or only the shared naive model) cost next to
+    nothing and are dealt out last; the others alternate between the jobs.
+    Methods that share their training (:meth:`~driftlib.methods.base.Method.shared_work`,
+    e.g. ``driftlib`` and its routing ablation) stay in one job, so it is
+    done once.
+
+    >>> from driftlib.methods import get_method
+    >>> names = ("baseline", "tl", "cl", "driftlib", "driftlib_no_routing", "rezero")
+    >>> [[m.name for m in job] for job in split_methods([get_method(n) for n in names], 2)]
+    [['tl', 'driftlib', 'driftlib_no_routing', 'rezero'], ['baseline', 'cl']]
+    """
+    groups: dict = {}
+    for m in methods:
+        key = m.shared_work()
+        groups.setdefault(m.name if key is None else key, []).append(m)
+    trains = lambda group: group[0].labelled_samples_per_session(TrainingConfig()) > 0
+    ordered = [g for g in groups.values() if trains(g)] + [g for g in groups.values() if not trains(g)]
+    jobs = [[] for _ in range(min(parts, len(ordered)) or 1)]
+    for k, group in enumerate(ordered):
+        jobs[k % len(jobs)].extend(group)
+    order = {m.name: i for i, m in enumerate(methods)}
+    return [tuple(sorted(job, key=lambda m: order[m.name])) for job in jobs if job]
+
+
+def merge_trial_parts(parts: list[dict], methods) -> dict:
+    """The jobs of one trial as one :func:`run_trial` output: rows in ``methods`` order, as one job gives."""
+    order = {"random_init": -1, **{m.name: i for i, m in enumerate(methods)}}
+    merged = {}
+    for key in parts[0]:
+        if key == "predictions":
+            frames = [df for p in parts for df in p[key]]
+            merged[key] = sorted(frames, key=lambda df: order[df["method"].iloc[0]])
+        else:
+            merged[key] = sorted((row for p in parts for row in p[key]), key=lambda row: order[row[0]])
+    return merged
+
+
 def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=stderr_line, models_dir=None,
              study_meta=None) -> GridResult:
     """Every method, ``grid.trials`` times, over ``tasks``; trials in parallel processes.
@@ -312,11 +364,15 @@ def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=stderr
     if models_dir is not None and study_meta is None:
         raise ValueError("saving the models (models_dir) needs the study's metadata (study_meta)")
     methods = tuple(get_method(m) for m in grid.methods)
-    jobs = [{"tasks": tasks, "methods": methods, "config": grid.training, "trial": trial, "seed": grid.seed,
-             "models_dir": models_dir if trial == 0 else None, "study_meta": study_meta}
-            for trial in range(grid.trials)]
+    chunks = split_methods(methods, grid.jobs_per_trial)
+    jobs = [{"tasks": tasks, "methods": chunk, "config": grid.training, "trial": trial, "seed": grid.seed,
+             "models_dir": models_dir if trial == 0 else None, "study_meta": study_meta,
+             "random_init": k == 0}
+            for trial in range(grid.trials) for k, chunk in enumerate(chunks)]
     tracker = GridProgress(grid.trials, len(methods), len(tasks), progress)
-    parts = execute_trials(jobs, grid.workers, grid.cluster, tracker)
+    done = execute_trials(jobs, grid.workers, grid.cluster, tracker)
+    parts = [merge_trial_parts(done[t * len(chunks):(t + 1) * len(chunks)], methods)
+             for t in range(grid.trials)]
     cols = {"results": ["method", "trial", "task", "metric", "value"],
             "losses": ["method", "trial", "task", "phase", "epoch", "loss"],
             "gate": ["method", "trial", "task", "trained", "min_distance_v"],

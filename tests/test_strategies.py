@@ -154,6 +154,18 @@ def test_a_registered_method_appears_in_the_grid_and_the_tables(tasks):
     assert "toy_shift" not in method_names()
 
 
+def test_grid_results_do_not_depend_on_how_trials_are_split_into_jobs(tasks):
+    methods = ("baseline", "tl", "cl", "rezero", "driftlib", "driftlib_no_routing")
+    grids = [run_grid(tasks, GridConfig(methods=methods, trials=1, workers=1, training=TINY, jobs_per_trial=k),
+                      progress=lambda m: None) for k in (1, 3)]
+    timed = [g.results.metric == "train_seconds" for g in grids]
+    pd.testing.assert_frame_equal(grids[0].results[~timed[0]], grids[1].results[~timed[1]])
+    pd.testing.assert_frame_equal(grids[0].predictions, grids[1].predictions)
+    pd.testing.assert_frame_equal(grids[0].losses, grids[1].losses)
+    pd.testing.assert_frame_equal(grids[0].gate, grids[1].gate)
+    assert (grids[1].results.method == "random_init").sum() == len(tasks)
+
+
 def test_grid_results_do_not_depend_on_workers(tasks):
     one = run_grid(tasks, GridConfig(trials=2, workers=1, training=TINY), progress=lambda m: None)
     two = run_grid(tasks, GridConfig(trials=2, workers=2, training=TINY))

@@ -46,6 +46,10 @@ class Method:
     def run(self, tasks, config: TrainingConfig, shared, progress) -> MethodResult:
         raise NotImplementedError
 
+    def shared_work(self):
+        """A key shared by the methods that train the same models (a grid runs them in one job); None."""
+        return None
+
     def __repr__(self):
         return f"<method {self.name!r}: {self.label}>"
 

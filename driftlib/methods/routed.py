@@ -146,12 +146,14 @@ class RoutedExperts(Method):
             voltage_v = voltage_v - (rest_level(experts[k], voltage_v, self.rest_quantile) - rest)
         return predict(experts[k], voltage_v)
 
-    def run(self, tasks, config, shared, progress):
+    def shared_work(self):
         # The ablation that only reads the experts differently trains the same ones: train them once.
-        key = ("routed_experts", self.experts, self.naive_base, self.warm_start, self.layers,
-               self.label_free, self.signature_config)
+        return ("routed_experts", self.experts, self.naive_base, self.warm_start, self.layers,
+                self.label_free, self.signature_config)
+
+    def run(self, tasks, config, shared, progress):
         experts, signatures, losses, seconds = shared.memo(
-            key, lambda: self._train_experts(tasks, config, shared))
+            self.shared_work(), lambda: self._train_experts(tasks, config, shared))
         n = len(tasks)
         matrix = np.zeros((n, n))
         routes, predictions = [], []

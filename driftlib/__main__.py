@@ -363,7 +363,7 @@ def main(argv=None) -> int:
 
     fit = sub.add_parser("fit", help="train a method over a study's sessions and save the final model")
     fit.add_argument("--data", type=_study_folder, required=True, help="study folder")
-    fit.add_argument("--method", type=_method, required=True, help="a registered method that trains a network (e.g. cl)")
+    fit.add_argument("--method", type=_method, required=True, help="a registered method that trains a network (e.g. cl, or driftlib: its experts, routed)")
     fit.add_argument("--out", type=Path, required=True, help="model folder to write")
     fit.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     fit.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")

@@ -22,7 +22,12 @@ estimate, the camera's angle when there is one, the gate's distance, any
 event); a board restart is reported as such. With a camera, after an
 alarm or a restart it collects one session of labelled samples and adapts
 a copy of the model in a background thread, then swaps the new weights in
-without stopping the stream (the LSTM's state carries on).
+without stopping the stream (the LSTM's state carries on). A model with
+one expert per session (``driftlib``) is routed on the stream: every
+``gate_check_every_samples`` the last ``route_window_samples`` of the
+voltage choose the expert (:meth:`driftlib.saved_model.SavedModel.reader`,
+the session signature of :mod:`driftlib.signature`), and a change of expert
+is an event of the output file.
 
 Example
 -------
@@ -174,6 +179,9 @@ class LiveConfig:
     progress_every_s: float = 0.5
     gate_window_samples: int = 200
     gate_check_every_samples: int = 30
+    # A routed model's window: 20 s at 30 Hz, three or more pulses of the rig's programmes
+    # (a signature needs pulses; one pulse cannot tell a staircase's levels apart).
+    route_window_samples: int = 600
 
 
 COLUMNS = ("time_s", "voltage_v", "pressure_bar", "angle_deg_estimate", "angle_deg_camera", "gate_distance_v",
@@ -203,6 +211,10 @@ class LiveSession:
         self.model, self.reader, self.config = model, reader, config
         self.camera, self.tracker, self.progress = camera, tracker, progress
         self.estimator = StreamingEstimator(model.net)
+        self.input_offset_v = 0.0              # a routed label-free model's re-zeroing
+        self._route_window: deque = deque(maxlen=config.route_window_samples)
+        # The session whose expert reads the stream (routed models): the latest, until a window routes.
+        self._reading_session = max(model.experts()) if model.routes else None
         self.gate = StreamGate(model.known_signals(), config.gate_window_samples, config.gate_check_every_samples,
                                threshold_v=0.0)
         self._calibrate_gate()
@@ -270,8 +282,27 @@ class LiveSession:
             return self._event(t, f"the model's gate found the new session known; kept the model ({seconds:.1f} s)")
         self.model = candidate
         self.estimator.load(candidate.net)
+        self._reading_session = len(candidate.sessions) - 1 if candidate.routes else None
+        self.input_offset_v = 0.0
         self._calibrate_gate()
         return self._event(t, f"adapted in {seconds:.1f} s; estimates use the new weights from here on")
+
+    def _route(self, t, volts) -> str:
+        """A routed model: every check, the expert for the recent window; an event when it changes."""
+        if not self.model.routes:
+            return ""
+        self._route_window.append(volts)
+        if len(self._route_window) < self._route_window.maxlen or \
+                self.samples % self.config.gate_check_every_samples:
+            return ""
+        net, offset, session = self.model.reader(np.array(self._route_window))
+        self.input_offset_v = float(offset[0])
+        if session == self._reading_session:
+            return ""
+        self._reading_session = session
+        self.estimator.load(net)
+        name = self.model.sessions[session].experiment
+        return self._event(t, f"routed: the expert of session {name!r} reads the stream from here on")
 
     # The loop -----------------------------------------------------------------------------
     def run(self) -> dict:
@@ -319,9 +350,10 @@ class LiveSession:
                         angle_cam = self._camera_angle(cam_frames, t)
                         volts = (f.a0 - cfg.zero_counts) * self._lsb
                         start = time.perf_counter()
-                        angle = self.estimator.step(volts)
+                        angle = self.estimator.step(volts - self.input_offset_v)
                         self.step_seconds += time.perf_counter() - start
                         self.samples += 1
+                        event = self._route(t, volts) or event
                         distance = self.gate.update(volts)
                         if distance is not None and self.gate.alarm and self.gate.above == self.gate.patience:
                             event = self._event(t, f"drift alarm: the signal is {distance:.4f} V from anything "

@@ -85,17 +85,54 @@ class SavedModel:
     def input_channels(self) -> int:
         return len(self.input_columns)
 
+    def _method(self):
+        from .methods import get_method
+
+        return get_method(self.method)
+
+    @property
+    def routes(self) -> bool:
+        """Whether the network that reads a recording depends on the recording (driftlib's experts)."""
+        return hasattr(self._method(), "reader_saved")
+
+    def experts(self) -> dict:
+        """A routed method's networks by session index (``state["experts"]``); ``{}`` for other methods."""
+        saved = self.state.get("experts", {})
+        cache = self.__dict__.setdefault("_expert_nets", {})
+        for k, weights in saved.items():
+            if k not in cache:
+                net = DriftNet(self.input_channels)
+                net.load_state_dict(weights)
+                cache[k] = net
+        return {k: cache[k] for k in saved}
+
+    def reader(self, voltage_v):
+        """``(network, input offset, session index or None)`` that reads ``voltage_v``.
+
+        One network for most methods; for a routed method the expert of the
+        session nearest to the recording (or a stream's recent window), with
+        the offset its label-free mode subtracts from the input.
+        """
+        method = self._method()
+        if hasattr(method, "reader_saved"):
+            return method.reader_saved(self, voltage_v)
+        return self.net, np.zeros(self.input_channels), None
+
     def predict(self, voltage_v) -> np.ndarray:
         """Angle (deg) of a whole recording, evaluated as one sequence from a zero state."""
-        return predict(self.net, voltage_v)
+        if not self.routes:
+            return predict(self.net, voltage_v)
+        net, offset, _ = self.reader(voltage_v)
+        v = np.asarray(voltage_v, float)
+        return predict(net, v - (offset if v.ndim > 1 else offset[0]))
 
     @property
     def can_learn(self) -> bool:
         """Whether the method goes on learning session by session (the baseline does not)."""
-        from .methods import get_method
         from .methods.base import ContinualMethod
 
-        return isinstance(get_method(self.method), ContinualMethod)
+        method = self._method()
+        return isinstance(method, ContinualMethod) or getattr(method, "can_learn_saved", False)
 
     def learn(self, voltage_v, angle_deg, experiment: str = "live") -> bool:
         """Go on learning from one more labelled session, as the method did during ``fit``.
@@ -103,14 +140,15 @@ class SavedModel:
         The method's gate (if any) decides first; returns whether it trained.
         The network is updated in place (live use adapts a copy and swaps it in).
         """
-        from .methods import get_method
         from .methods.base import Context, ContinualMethod
 
-        method = get_method(self.method)
-        if not isinstance(method, ContinualMethod):
+        method = self._method()
+        if not self.can_learn:
             raise ModelFormatError(f"method {self.method!r} does not learn session by session")
         empty = np.zeros((0,) + np.shape(voltage_v)[1:])
         new = Task(experiment, np.asarray(voltage_v, float), np.asarray(angle_deg, float), empty, np.zeros(0))
+        if not isinstance(method, ContinualMethod):
+            return method.learn_saved(self, new)
         self.sessions.append(new)
         ctx = Context(self.sessions, len(self.sessions) - 1, self.config, [], None, self.buffer, self.state)
         trained, _ = method.learn(self.net, ctx, self.gate)

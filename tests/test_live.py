@@ -112,3 +112,18 @@ def test_a_model_that_does_not_adapt_says_so_and_the_stream_goes_on(small_study,
                          seconds=len(recording) / 30.0 - 0.5)
     events = " | ".join(e for _, e in summary["events"])
     assert "baseline does not adapt to new sessions" in events and len(out) == summary["samples"]
+
+
+def test_a_routed_model_switches_experts_on_the_stream_as_its_windows_route(small_study, tmp_path):
+    study = load_study(small_study)
+    model = fit_model(study, "driftlib", SMOKE, seed=0)
+    first, second = (study.test[e] for e in study.tasks()[:2])
+    recording, _ = join_recordings([first, second])
+    summary, out = _live(model, recording, tmp_path, seconds=len(recording) / 30.0 - 0.5,
+                         route_window_samples=300)
+    assert len(out) == summary["samples"]
+    routed = out.index[out.event.fillna("").str.startswith("routed:")]
+    assert len(routed) >= 1
+    for i in routed:  # the expert named is the one the window of the last 300 samples routes to
+        _, _, session = model.reader(out.voltage_v.to_numpy()[i - 299:i + 1])
+        assert f"session {model.sessions[session].experiment!r}" in out.event[i]

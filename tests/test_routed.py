@@ -1,5 +1,6 @@
 """driftlib's routed experts and the session signature they route by."""
 import numpy as np
+import torch
 import pytest
 
 from driftlib import signature as sig
@@ -103,3 +104,50 @@ def test_the_label_free_reading_ignores_an_offset_of_the_recording(small_study):
     v = tasks[1].test_voltage_v
     np.testing.assert_allclose(lf._read({0: naive}, 0, tasks, v + 0.02), lf._read({0: naive}, 0, tasks, v),
                                atol=1e-3)
+
+
+@pytest.fixture(scope="module")
+def saved(small_study, tmp_path_factory):
+    from driftlib.saved_model import fit_model, load_model
+
+    study = load_study(small_study)
+    folder = tmp_path_factory.mktemp("driftlib") / "model"
+    model = fit_model(study, "driftlib", TINY, seed=3)
+    model.save(folder)
+    return study, model, load_model(folder, input_channels=1)
+
+
+def test_a_saved_driftlib_model_reads_each_recording_with_the_expert_the_grid_used(saved, runs):
+    study, fitted, loaded = saved
+    tasks, res = runs
+    assert sorted(loaded.experts()) == list(range(len(tasks))) and loaded.routes and loaded.can_learn
+    for j, task in enumerate(tasks):
+        _, _, session = loaded.reader(task.test_voltage_v)
+        assert session == res["driftlib"].routes[-1][j]
+        np.testing.assert_allclose(loaded.predict(task.test_voltage_v), res["driftlib"].predictions[j],
+                                   atol=1e-4)
+
+
+def test_a_saved_driftlib_model_learns_a_session_as_a_new_expert(saved):
+    import copy
+
+    study, _, loaded = saved
+    model = copy.deepcopy(loaded)
+    before = {k: {n: w.clone() for n, w in net.state_dict().items()} for k, net in model.experts().items()}
+    recording = study.train[study.tasks()[1]]
+    assert model.learn(recording.voltage_v.to_numpy() + 0.05, recording.angle_deg.to_numpy(), "moved")
+    assert len(model.experts()) == len(before) + 1 and model.sessions[-1].experiment == "moved"
+    for k, weights in before.items():  # the earlier experts are untouched
+        for n, w in model.experts()[k].state_dict().items():
+            assert torch.equal(w, weights[n])
+    _, _, session = model.reader(recording.voltage_v.to_numpy() + 0.05)
+    assert session == len(before)
+
+
+def test_the_label_free_saved_model_cannot_learn_and_says_why(small_study):
+    from driftlib.saved_model import ModelFormatError, fit_model
+
+    model = fit_model(load_study(small_study), "driftlib_label_free", TINY, seed=3)
+    assert not model.can_learn and sorted(model.experts()) == [0]
+    with pytest.raises(ModelFormatError, match="does not learn"):
+        model.learn(np.zeros(50), np.zeros(50))

@@ -169,8 +169,58 @@ class RoutedExperts(Method):
         progress(f"{self.name}: the final model reads {right} of {n} test recordings with their own session's expert")
         labelled = [len(task.train_angle_deg) if t == 0 or not self.label_free else 0
                     for t, task in enumerate(tasks)]
+        # What a saved model keeps: every expert's weights, by session (its saved sessions give the signatures).
+        final = {"model": experts[max(experts)], "buffer": None, "gate": None,
+                 "state": {"experts": {k: net.state_dict() for k, net in experts.items()}}}
         return MethodResult(self.name, matrix, predictions, list(losses), [], list(seconds), labelled,
-                            routes=routes)
+                            final=final, routes=routes)
+
+    # A saved model (driftlib.saved_model) of this method: reading and learning -------------------------
+    def reader_saved(self, model, voltage_v):
+        """``(network, input offset, session)`` that reads ``voltage_v`` (a recording, or a stream's window).
+
+        The expert of the saved session whose signature is nearest (the
+        latest expert without routing); label-free, the offset moves the
+        window's rest level onto that session's.
+        """
+        experts = model.experts()
+        if self.routing and self.experts:
+            known = {k: signature(model.sessions[k].train_voltage_v, self.signature_config) for k in experts}
+            k = route(signature(voltage_v, self.signature_config), known, self.signature_config)
+        else:
+            k = max(experts)
+        offset = np.zeros(model.input_channels)
+        if self.label_free:
+            q = self.rest_quantile
+            offset = offset + (rest_level(experts[k], voltage_v, q)
+                               - rest_level(experts[k], model.sessions[k].train_voltage_v, q))
+        return experts[k], offset, k
+
+    @property
+    def can_learn_saved(self) -> bool:
+        """A saved model of it can learn a new session: it trains experts, and keeps what they start from."""
+        return not self.label_free and (self.warm_start or not self.experts)
+
+    def learn_saved(self, model, task) -> bool:
+        """One more labelled session for a saved model: its expert, started as during ``fit``."""
+        if not self.can_learn_saved:
+            raise ValueError(f"{self.name} does not learn from labels after the base" if self.label_free else
+                             f"{self.name} starts each expert from the paper's base model, which a saved "
+                             "model does not keep")
+        experts = model.experts()
+        if self.experts:
+            known = {k: signature(model.sessions[k].train_voltage_v, self.signature_config) for k in experts}
+            origin = experts[route(signature(task.train_voltage_v, self.signature_config), known,
+                                   self.signature_config)]
+        else:
+            origin = experts[max(experts)]
+        t = len(model.sessions)
+        expert = self._train_expert(origin, task, model.config, [], t)
+        model.sessions.append(task)
+        model.learnt.append(True)
+        model.state["experts"][t] = expert.state_dict()
+        model.net = expert
+        return True
 
 
 

@@ -23,11 +23,14 @@ event); a board restart is reported as such. With a camera, after an
 alarm or a restart it collects one session of labelled samples and adapts
 a copy of the model in a background thread, then swaps the new weights in
 without stopping the stream (the LSTM's state carries on). A model with
-one expert per session (``driftlib``) is routed on the stream: every
-``gate_check_every_samples`` the last ``route_window_samples`` of the
-voltage choose the expert (:meth:`driftlib.saved_model.SavedModel.reader`,
-the session signature of :mod:`driftlib.signature`), and a change of expert
-is an event of the output file.
+one expert per session (``driftlib``) is routed on the stream by a
+:class:`StreamRouter`: every ``gate_check_every_samples`` the last
+``route_window_samples`` of the voltage choose the expert
+(:meth:`driftlib.saved_model.SavedModel.reader`, the session signature of
+:mod:`driftlib.signature`); a new choice that holds for ``route_patience``
+checks in a row swaps the expert in, its state warmed up on the window
+(another expert's LSTM state means nothing to it), and is an event of the
+output file. :func:`replay_stream` runs the same on a recording offline.
 
 Example
 -------
@@ -55,8 +58,8 @@ import numpy as np
 from .gate import signal_distance
 from .stopping import StopOnInterrupt
 
-__all__ = ["StreamingEstimator", "StreamGate", "LiveConfig", "LiveSession", "run_live", "session_report",
-           "evaluate_stream_gate", "inference_benchmark"]
+__all__ = ["StreamingEstimator", "StreamGate", "StreamRouter", "LiveConfig", "LiveSession", "run_live",
+           "replay_stream", "session_report", "evaluate_stream_gate", "inference_benchmark"]
 
 
 def _sigmoid(x):
@@ -160,6 +163,93 @@ class StreamGate:
         self.above = 0
 
 
+class StreamRouter:
+    """Which expert of a routed model (``driftlib``) reads the stream, from the recent window.
+
+    Every ``check_every_samples`` the last ``window_samples`` are routed
+    (:meth:`driftlib.saved_model.SavedModel.reader`); a session other than
+    the current one must come up ``patience`` checks in a row before it
+    takes over (one window's signature can be near two sessions), so one
+    odd window does not swap experts. Until the first full window the
+    latest session's expert reads. ``offset_v`` is the input offset the
+    reading expert's label-free mode subtracts (0 otherwise).
+    """
+
+    def __init__(self, model, window_samples: int = 600, check_every_samples: int = 30, patience: int = 3):
+        self.model, self.check_every, self.patience = model, check_every_samples, patience
+        self.window: deque = deque(maxlen=window_samples)
+        self.session = max(model.experts())
+        self.net, self.offset_v = model.experts()[self.session], 0.0
+        self.samples, self._candidate, self._count = 0, None, 0
+
+    @classmethod
+    def for_model(cls, model, config: "LiveConfig", previous: "StreamRouter | None" = None):
+        """The router a live session uses for ``model`` (None for a one-network model).
+
+        With ``previous`` (the model just adapted on a new session) the
+        window carries on and the new session's expert reads from now on.
+        """
+        if not model.routes:
+            return None
+        router = cls(model, config.route_window_samples, config.gate_check_every_samples, config.route_patience)
+        if previous is not None:
+            router.window, router.samples = previous.window, previous.samples
+            router.session = len(model.sessions) - 1
+            router.net = model.experts()[router.session]
+        return router
+
+    def update(self, voltage_v) -> bool:
+        """One more sample; True when another expert takes over (see :attr:`session`, :attr:`net`)."""
+        self.window.append(voltage_v)
+        self.samples += 1
+        if len(self.window) < self.window.maxlen or self.samples % self.check_every:
+            return False
+        net, offset, session = self.model.reader(np.array(self.window))
+        if session == self.session:
+            self.offset_v, self._candidate, self._count = float(offset[0]), None, 0
+            return False
+        self._count = self._count + 1 if session == self._candidate else 1
+        self._candidate = session
+        if self._count < self.patience:
+            return False
+        self.session, self.net, self.offset_v = session, net, float(offset[0])
+        self._candidate, self._count = None, 0
+        return True
+
+    def warm(self, estimator: StreamingEstimator) -> None:
+        """Give the new expert the state it would have after reading the window itself."""
+        estimator.load(self.net)
+        estimator.reset()
+        for v in self.window:
+            estimator.step(v - self.offset_v)
+
+
+def replay_stream(model, voltage_v, config: "LiveConfig | None" = None) -> tuple[np.ndarray, list]:
+    """A saved model's live estimates of a recording, offline: sample by sample, routed as live.
+
+    Returns the estimates and the ``(sample, session)`` of every swap of
+    expert (none for a one-network model, whose estimates equal
+    :meth:`~driftlib.saved_model.SavedModel.predict`).
+
+    >>> from driftlib.network import DriftNet
+    >>> from driftlib.saved_model import SavedModel
+    >>> from driftlib.strategies import TrainingConfig
+    >>> model = SavedModel(DriftNet.create(seed=0), "tl", TrainingConfig(), ["voltage_v"], {}, 30.0)
+    >>> estimates, swaps = replay_stream(model, np.zeros(50))
+    >>> estimates.shape, swaps
+    ((50,), [])
+    """
+    config = config or LiveConfig()
+    estimator, router = StreamingEstimator(model.net), StreamRouter.for_model(model, config)
+    estimates, swaps = [], []
+    for i, v in enumerate(np.asarray(voltage_v, float)):
+        estimates.append(estimator.step(v - (0.0 if router is None else router.offset_v)))
+        if router is not None and router.update(v):
+            router.warm(estimator)
+            swaps.append((i, router.session))
+    return np.array(estimates), swaps
+
+
 @dataclass(frozen=True)
 class LiveConfig:
     """How long to run, how to read the counts, and when to adapt.
@@ -180,8 +270,10 @@ class LiveConfig:
     gate_window_samples: int = 200
     gate_check_every_samples: int = 30
     # A routed model's window: 20 s at 30 Hz, three or more pulses of the rig's programmes
-    # (a signature needs pulses; one pulse cannot tell a staircase's levels apart).
+    # (a signature needs pulses; one pulse cannot tell a staircase's levels apart); a new
+    # route must hold for route_patience checks (3 s) before the expert is swapped.
     route_window_samples: int = 600
+    route_patience: int = 3
 
 
 COLUMNS = ("time_s", "voltage_v", "pressure_bar", "angle_deg_estimate", "angle_deg_camera", "gate_distance_v",
@@ -211,10 +303,7 @@ class LiveSession:
         self.model, self.reader, self.config = model, reader, config
         self.camera, self.tracker, self.progress = camera, tracker, progress
         self.estimator = StreamingEstimator(model.net)
-        self.input_offset_v = 0.0              # a routed label-free model's re-zeroing
-        self._route_window: deque = deque(maxlen=config.route_window_samples)
-        # The session whose expert reads the stream (routed models): the latest, until a window routes.
-        self._reading_session = max(model.experts()) if model.routes else None
+        self.router = StreamRouter.for_model(model, config)
         self.gate = StreamGate(model.known_signals(), config.gate_window_samples, config.gate_check_every_samples,
                                threshold_v=0.0)
         self._calibrate_gate()
@@ -282,26 +371,16 @@ class LiveSession:
             return self._event(t, f"the model's gate found the new session known; kept the model ({seconds:.1f} s)")
         self.model = candidate
         self.estimator.load(candidate.net)
-        self._reading_session = len(candidate.sessions) - 1 if candidate.routes else None
-        self.input_offset_v = 0.0
+        self.router = StreamRouter.for_model(candidate, self.config, self.router)
         self._calibrate_gate()
         return self._event(t, f"adapted in {seconds:.1f} s; estimates use the new weights from here on")
 
     def _route(self, t, volts) -> str:
-        """A routed model: every check, the expert for the recent window; an event when it changes."""
-        if not self.model.routes:
+        """A routed model: the router hears the sample; an event when it swaps the expert."""
+        if self.router is None or not self.router.update(volts):
             return ""
-        self._route_window.append(volts)
-        if len(self._route_window) < self._route_window.maxlen or \
-                self.samples % self.config.gate_check_every_samples:
-            return ""
-        net, offset, session = self.model.reader(np.array(self._route_window))
-        self.input_offset_v = float(offset[0])
-        if session == self._reading_session:
-            return ""
-        self._reading_session = session
-        self.estimator.load(net)
-        name = self.model.sessions[session].experiment
+        self.router.warm(self.estimator)
+        name = self.model.sessions[self.router.session].experiment
         return self._event(t, f"routed: the expert of session {name!r} reads the stream from here on")
 
     # The loop -----------------------------------------------------------------------------
@@ -350,7 +429,8 @@ class LiveSession:
                         angle_cam = self._camera_angle(cam_frames, t)
                         volts = (f.a0 - cfg.zero_counts) * self._lsb
                         start = time.perf_counter()
-                        angle = self.estimator.step(volts - self.input_offset_v)
+                        offset = 0.0 if self.router is None else self.router.offset_v
+                        angle = self.estimator.step(volts - offset)
                         self.step_seconds += time.perf_counter() - start
                         self.samples += 1
                         event = self._route(t, volts) or event
@@ -446,14 +526,16 @@ def session_report(model, stream, truth_deg, restarts_at=(), names=None):
     angle per sample (the emulated rig's), ``restarts_at`` the sample index of
     each restart. ``max_offline_gap_deg`` is the largest difference between
     the live estimate and :meth:`~driftlib.saved_model.SavedModel.predict`
-    on the same voltages: live inference equals the offline prediction.
+    on the same voltages (for a routed model, :func:`replay_stream` with the
+    default :class:`LiveConfig`): live inference equals the offline one.
     """
     import pandas as pd
 
     from .strategies import rmse_deg
 
     n = len(stream)
-    offline = model.predict(stream["voltage_v"].to_numpy())
+    voltage = stream["voltage_v"].to_numpy()
+    offline = replay_stream(model, voltage)[0] if model.routes else model.predict(voltage)
     estimate = stream["angle_deg_estimate"].to_numpy()
     truth = np.asarray(truth_deg, float)[:n]
     edges = [0] + [int(i) for i in restarts_at if i < n] + [n]

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from driftlib.emulator import join_recordings, serve_recording
-from driftlib.live import LiveConfig, StreamGate, StreamingEstimator, run_live
+from driftlib.live import LiveConfig, StreamGate, StreamingEstimator, StreamRouter, replay_stream, run_live
 from driftlib.saved_model import fit_model, load_model
 from driftlib.strategies import TrainingConfig
 from driftlib.study import load_study
@@ -114,16 +114,31 @@ def test_a_model_that_does_not_adapt_says_so_and_the_stream_goes_on(small_study,
     assert "baseline does not adapt to new sessions" in events and len(out) == summary["samples"]
 
 
-def test_a_routed_model_switches_experts_on_the_stream_as_its_windows_route(small_study, tmp_path):
+def test_a_routed_model_swaps_experts_on_the_stream_as_its_offline_replay_does(small_study, tmp_path):
     study = load_study(small_study)
     model = fit_model(study, "driftlib", SMOKE, seed=0)
     first, second = (study.test[e] for e in study.tasks()[:2])
     recording, _ = join_recordings([first, second])
-    summary, out = _live(model, recording, tmp_path, seconds=len(recording) / 30.0 - 0.5,
-                         route_window_samples=300)
+    config = dict(route_window_samples=300, route_patience=2)
+    summary, out = _live(model, recording, tmp_path, seconds=len(recording) / 30.0 - 0.5, **config)
     assert len(out) == summary["samples"]
-    routed = out.index[out.event.fillna("").str.startswith("routed:")]
-    assert len(routed) >= 1
-    for i in routed:  # the expert named is the one the window of the last 300 samples routes to
-        _, _, session = model.reader(out.voltage_v.to_numpy()[i - 299:i + 1])
+    voltage = out.voltage_v.to_numpy()
+    offline, swaps = replay_stream(model, voltage, LiveConfig(**config))
+    routed = out.index[out.event.fillna("").str.startswith("routed:")].tolist()
+    assert swaps and routed == [i for i, _ in swaps]
+    for i, session in swaps:
         assert f"session {model.sessions[session].experiment!r}" in out.event[i]
+    np.testing.assert_allclose(out.angle_deg_estimate, offline, atol=1e-3 + 1e-5 * np.abs(offline).max())
+    # A swapped-in expert starts from its own state on the window, not the previous expert's.
+    router = StreamRouter(model, 300, 30, 2)
+    assert router.session == max(model.experts())
+    estimator = StreamingEstimator(model.experts()[0])
+    for v in voltage[:350]:
+        estimator.step(v)
+        router.update(v)
+    router.net = model.experts()[1]
+    router.warm(estimator)
+    fresh = StreamingEstimator(model.experts()[1])
+    for v in voltage[50:350]:
+        fresh.step(v)
+    np.testing.assert_allclose(estimator.h, fresh.h, atol=1e-6)

@@ -25,7 +25,8 @@ a copy of the model in a background thread, then swaps the new weights in
 without stopping the stream (the LSTM's state carries on). A model with
 one expert per session (``driftlib``) is routed on the stream by a
 :class:`StreamRouter`: every ``gate_check_every_samples`` the last
-``route_window_samples`` of the voltage choose the expert
+``route_window_samples`` of the voltage (once ``route_min_samples`` have
+arrived, and again after a board restart) choose the expert
 (:meth:`driftlib.saved_model.SavedModel.reader`, the session signature of
 :mod:`driftlib.signature`); a new choice that holds for ``route_patience``
 checks in a row swaps the expert in, its state warmed up on the window
@@ -166,17 +167,24 @@ class StreamGate:
 class StreamRouter:
     """Which expert of a routed model (``driftlib``) reads the stream, from the recent window.
 
-    Every ``check_every_samples`` the last ``window_samples`` are routed
+    Every ``check_every_samples`` the last ``window_samples`` (at least
+    ``min_samples``: two pulses or more) are routed
     (:meth:`driftlib.saved_model.SavedModel.reader`); a session other than
     the current one must come up ``patience`` checks in a row before it
     takes over (one window's signature can be near two sessions), so one
-    odd window does not swap experts. Until the first full window the
-    latest session's expert reads. ``offset_v`` is the input offset the
-    reading expert's label-free mode subtracts (0 otherwise).
+    odd window does not swap experts. Until the first route the latest
+    session's expert reads; after a board restart (:meth:`restart`) the
+    window fills again before the next route. ``offset_v`` is the input
+    offset the reading expert's label-free mode subtracts (0 otherwise).
     """
 
-    def __init__(self, model, window_samples: int = 600, check_every_samples: int = 30, patience: int = 3):
+    def __init__(self, model, window_samples: int = 600, check_every_samples: int = 30, patience: int = 3,
+                 min_samples: int = 300):
+        if not 0 < min_samples <= window_samples:
+            raise ValueError(f"StreamRouter needs 0 < min_samples <= window_samples, got {min_samples} "
+                             f"and {window_samples}")
         self.model, self.check_every, self.patience = model, check_every_samples, patience
+        self.min_samples = min_samples
         self.window: deque = deque(maxlen=window_samples)
         self.session = max(model.experts())
         self.net, self.offset_v = model.experts()[self.session], 0.0
@@ -191,7 +199,8 @@ class StreamRouter:
         """
         if not model.routes:
             return None
-        router = cls(model, config.route_window_samples, config.gate_check_every_samples, config.route_patience)
+        router = cls(model, config.route_window_samples, config.gate_check_every_samples, config.route_patience,
+                     min(config.route_min_samples, config.route_window_samples))
         if previous is not None:
             router.window, router.samples = previous.window, previous.samples
             router.session = len(model.sessions) - 1
@@ -202,7 +211,7 @@ class StreamRouter:
         """One more sample; True when another expert takes over (see :attr:`session`, :attr:`net`)."""
         self.window.append(voltage_v)
         self.samples += 1
-        if len(self.window) < self.window.maxlen or self.samples % self.check_every:
+        if len(self.window) < self.min_samples or self.samples % self.check_every:
             return False
         net, offset, session = self.model.reader(np.array(self.window))
         if session == self.session:
@@ -216,6 +225,11 @@ class StreamRouter:
         self._candidate, self._count = None, 0
         return True
 
+    def restart(self) -> None:
+        """The rig restarted: the window's samples say nothing of the new session; start it again."""
+        self.window.clear()
+        self._candidate, self._count = None, 0
+
     def warm(self, estimator: StreamingEstimator) -> None:
         """Give the new expert the state it would have after reading the window itself."""
         estimator.load(self.net)
@@ -224,8 +238,12 @@ class StreamRouter:
             estimator.step(v - self.offset_v)
 
 
-def replay_stream(model, voltage_v, config: "LiveConfig | None" = None) -> tuple[np.ndarray, list]:
+def replay_stream(model, voltage_v, config: "LiveConfig | None" = None,
+                  restarts_at=()) -> tuple[np.ndarray, list]:
     """A saved model's live estimates of a recording, offline: sample by sample, routed as live.
+
+    ``restarts_at``: the samples at which the board restarted (the router
+    starts its window again there, as :class:`LiveSession` does).
 
     Returns the estimates and the ``(sample, session)`` of every swap of
     expert (none for a one-network model, whose estimates equal
@@ -242,7 +260,10 @@ def replay_stream(model, voltage_v, config: "LiveConfig | None" = None) -> tuple
     config = config or LiveConfig()
     estimator, router = StreamingEstimator(model.net), StreamRouter.for_model(model, config)
     estimates, swaps = [], []
+    restarts = set(int(i) for i in restarts_at)
     for i, v in enumerate(np.asarray(voltage_v, float)):
+        if router is not None and i in restarts:
+            router.restart()
         estimates.append(estimator.step(v - (0.0 if router is None else router.offset_v)))
         if router is not None and router.update(v):
             router.warm(estimator)
@@ -270,9 +291,10 @@ class LiveConfig:
     gate_window_samples: int = 200
     gate_check_every_samples: int = 30
     # A routed model's window: 20 s at 30 Hz, three or more pulses of the rig's programmes
-    # (a signature needs pulses; one pulse cannot tell a staircase's levels apart); a new
-    # route must hold for route_patience checks (3 s) before the expert is swapped.
+    # (a signature needs pulses; one pulse cannot tell a staircase's levels apart), routed
+    # from 10 s (two pulses) on; a new route must hold for route_patience checks (3 s).
     route_window_samples: int = 600
+    route_min_samples: int = 300
     route_patience: int = 3
 
 
@@ -412,6 +434,8 @@ class LiveSession:
                         event = ""
                         if f.after_restart:
                             event = self._event(t, "the board restarted (the rig was restarted?)")
+                            if self.router is not None:
+                                self.router.restart()
                             event = self._start_collecting(t, "restart") or event
                         # Camera frames up to this sample, for its label.
                         while not camera_done and (last_cam_t is None or last_cam_t < t):
@@ -535,7 +559,8 @@ def session_report(model, stream, truth_deg, restarts_at=(), names=None):
 
     n = len(stream)
     voltage = stream["voltage_v"].to_numpy()
-    offline = replay_stream(model, voltage)[0] if model.routes else model.predict(voltage)
+    offline = replay_stream(model, voltage, restarts_at=restarts_at)[0] if model.routes \
+        else model.predict(voltage)
     estimate = stream["angle_deg_estimate"].to_numpy()
     truth = np.asarray(truth_deg, float)[:n]
     edges = [0] + [int(i) for i in restarts_at if i < n] + [n]

@@ -142,3 +142,21 @@ def test_a_routed_model_swaps_experts_on_the_stream_as_its_offline_replay_does(s
     for v in voltage[50:350]:
         fresh.step(v)
     np.testing.assert_allclose(estimator.h, fresh.h, atol=1e-6)
+
+
+
+def test_after_a_restart_the_router_routes_only_on_the_new_session(small_study, tmp_path):
+    study = load_study(small_study)
+    model = fit_model(study, "driftlib", SMOKE, seed=0)
+    first, second = (study.test[e] for e in study.tasks()[:2])
+    recording, restarts_at = join_recordings([first, second])
+    config = dict(route_window_samples=300, route_patience=1)
+    summary, out = _live(model, recording, tmp_path, restarts_at=restarts_at,
+                         seconds=len(recording) / 30.0 - 0.5, **config)
+    assert summary["restarts"] == 1
+    voltage = out.voltage_v.to_numpy()
+    offline, swaps = replay_stream(model, voltage, LiveConfig(**config), restarts_at)
+    np.testing.assert_allclose(out.angle_deg_estimate, offline, atol=1e-3 + 1e-5 * np.abs(offline).max())
+    assert [i for i, _ in swaps] == out.index[out.event.fillna("").str.contains("routed:")].tolist()
+    # No route between the restart and a full window of the new session.
+    assert not [i for i, _ in swaps if restarts_at[0] <= i < restarts_at[0] + 299]

@@ -114,7 +114,7 @@ class RoutedExperts(Method):
         signatures = {0: signature(tasks[0].train_voltage_v, self.signature_config)}
         seconds = [shared.seconds["base"] + shared.seconds["naive"]]
         if self.label_free:  # no labels after the base: the base session's expert is the only one
-            return experts, signatures, losses, seconds + [0.0] * (len(tasks) - 1)
+            return experts, signatures, losses, seconds
         for t in range(1, len(tasks)):
             start = time.perf_counter()
             if not self.experts:
@@ -165,6 +165,13 @@ class RoutedExperts(Method):
             if t > 0 and not self.label_free:
                 progress(f"{self.name}: task {t} expert trained in {seconds[t]:.1f} s, "
                          f"RMSE on it {matrix[t, t]:.2f} deg")
+        if self.label_free:  # a later task's seconds: routing, re-zeroing and reading it (as rezero's)
+            seconds = list(seconds[:1])
+            for task in tasks[1:]:
+                start = time.perf_counter()
+                k = self._reader(signatures, n - 1, task.test_voltage_v)
+                self._read(experts, k, tasks, task.test_voltage_v)
+                seconds.append(time.perf_counter() - start)
         right = sum(k == j for j, k in enumerate(routes[-1]))
         progress(f"{self.name}: the final model reads {right} of {n} test recordings with their own session's expert")
         labelled = [len(task.train_angle_deg) if t == 0 or not self.label_free else 0

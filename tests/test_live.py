@@ -160,3 +160,24 @@ def test_after_a_restart_the_router_routes_only_on_the_new_session(small_study, 
     assert [i for i, _ in swaps] == out.index[out.event.fillna("").str.contains("routed:")].tolist()
     # No route between the restart and a full window of the new session.
     assert not [i for i, _ in swaps if restarts_at[0] <= i < restarts_at[0] + 299]
+
+
+def test_the_router_waits_for_min_samples_and_starts_again_after_a_restart(small_study):
+    study = load_study(small_study)
+    model = fit_model(study, "driftlib", SMOKE, seed=0)
+    voltage = np.concatenate([study.test[e].voltage_v.to_numpy() for e in study.tasks()])
+    router = StreamRouter(model, window_samples=600, check_every_samples=30, patience=1, min_samples=300)
+    calls = []
+    model_reader = model.reader
+    model.reader = lambda window: calls.append(len(window)) or model_reader(window)
+    for v in voltage[:450]:
+        router.update(v)
+    assert calls and min(calls) >= 300  # nothing is routed on fewer than min_samples
+    router.restart()
+    assert len(router.window) == 0
+    calls.clear()
+    for v in voltage[450:749]:
+        router.update(v)
+    assert not calls  # 299 samples of the new session: not yet routed
+    with pytest.raises(ValueError, match="min_samples"):
+        StreamRouter(model, window_samples=200, min_samples=300)

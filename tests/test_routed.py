@@ -94,6 +94,7 @@ def test_the_label_free_mode_uses_no_label_and_is_rezero_when_only_the_base_is_l
     assert get_method("driftlib_label_free").labelled_samples_per_session(TINY) == 0
     np.testing.assert_allclose(lf.rmse_matrix, res["rezero"].rmse_matrix, rtol=1e-6)
     assert not np.allclose(lf.rmse_matrix[-1, 1:], res["baseline"].rmse_matrix[-1, 1:])
+    assert all(sec > 0 for sec in lf.train_seconds[1:])  # routing, re-zeroing and reading take time
 
 
 def test_the_label_free_reading_ignores_an_offset_of_the_recording(small_study):

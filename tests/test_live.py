@@ -114,22 +114,35 @@ def test_a_model_that_does_not_adapt_says_so_and_the_stream_goes_on(small_study,
     assert "baseline does not adapt to new sessions" in events and len(out) == summary["samples"]
 
 
-def test_a_routed_model_swaps_experts_on_the_stream_as_its_offline_replay_does(small_study, tmp_path):
+@pytest.fixture(scope="module")
+def routed(small_study):
     study = load_study(small_study)
-    model = fit_model(study, "driftlib", SMOKE, seed=0)
-    first, second = (study.test[e] for e in study.tasks()[:2])
-    recording, _ = join_recordings([first, second])
-    config = dict(route_window_samples=300, route_patience=2)
-    summary, out = _live(model, recording, tmp_path, seconds=len(recording) / 30.0 - 0.5, **config)
+    return study, fit_model(study, "driftlib", SMOKE, seed=0)
+
+
+def _live_and_replay(study, model, tmp_path, restarts: bool, **config):
+    """A routed model live on two sessions' test recordings, and its offline replay of the same stream."""
+    recording, restarts_at = join_recordings([study.test[e] for e in study.tasks()[:2]])
+    restarts_at = restarts_at if restarts else []
+    summary, out = _live(model, recording, tmp_path, restarts_at=restarts_at,
+                         seconds=len(recording) / 30.0 - 0.5, **config)
     assert len(out) == summary["samples"]
-    voltage = out.voltage_v.to_numpy()
-    offline, swaps = replay_stream(model, voltage, LiveConfig(**config))
+    offline, swaps = replay_stream(model, out.voltage_v.to_numpy(), LiveConfig(**config), restarts_at)
+    np.testing.assert_allclose(out.angle_deg_estimate, offline, atol=1e-3 + 1e-5 * np.abs(offline).max())
     routed = out.index[out.event.fillna("").str.startswith("routed:")].tolist()
-    assert swaps and routed == [i for i, _ in swaps]
+    assert routed == [i for i, _ in swaps]
     for i, session in swaps:
         assert f"session {model.sessions[session].experiment!r}" in out.event[i]
-    np.testing.assert_allclose(out.angle_deg_estimate, offline, atol=1e-3 + 1e-5 * np.abs(offline).max())
+    return summary, out, swaps, restarts_at
+
+
+def test_a_routed_model_swaps_experts_on_the_stream_as_its_offline_replay_does(routed, tmp_path):
+    study, model = routed
+    _, out, swaps, _ = _live_and_replay(study, model, tmp_path, False, route_window_samples=300,
+                                        route_patience=2)
+    assert swaps
     # A swapped-in expert starts from its own state on the window, not the previous expert's.
+    voltage = out.voltage_v.to_numpy()
     router = StreamRouter(model, 300, 30, 2)
     assert router.session == max(model.experts())
     estimator = StreamingEstimator(model.experts()[0])
@@ -144,32 +157,22 @@ def test_a_routed_model_swaps_experts_on_the_stream_as_its_offline_replay_does(s
     np.testing.assert_allclose(estimator.h, fresh.h, atol=1e-6)
 
 
-
-def test_after_a_restart_the_router_routes_only_on_the_new_session(small_study, tmp_path):
-    study = load_study(small_study)
-    model = fit_model(study, "driftlib", SMOKE, seed=0)
-    first, second = (study.test[e] for e in study.tasks()[:2])
-    recording, restarts_at = join_recordings([first, second])
-    config = dict(route_window_samples=300, route_patience=1)
-    summary, out = _live(model, recording, tmp_path, restarts_at=restarts_at,
-                         seconds=len(recording) / 30.0 - 0.5, **config)
+def test_after_a_restart_the_router_routes_only_on_the_new_session(routed, tmp_path):
+    study, model = routed
+    summary, _, swaps, restarts_at = _live_and_replay(study, model, tmp_path, True, route_window_samples=300,
+                                                      route_patience=1)
     assert summary["restarts"] == 1
-    voltage = out.voltage_v.to_numpy()
-    offline, swaps = replay_stream(model, voltage, LiveConfig(**config), restarts_at)
-    np.testing.assert_allclose(out.angle_deg_estimate, offline, atol=1e-3 + 1e-5 * np.abs(offline).max())
-    assert [i for i, _ in swaps] == out.index[out.event.fillna("").str.contains("routed:")].tolist()
     # No route between the restart and a full window of the new session.
     assert not [i for i, _ in swaps if restarts_at[0] <= i < restarts_at[0] + 299]
 
 
-def test_the_router_waits_for_min_samples_and_starts_again_after_a_restart(small_study):
-    study = load_study(small_study)
-    model = fit_model(study, "driftlib", SMOKE, seed=0)
+def test_the_router_waits_for_min_samples_and_starts_again_after_a_restart(routed, monkeypatch):
+    study, model = routed
     voltage = np.concatenate([study.test[e].voltage_v.to_numpy() for e in study.tasks()])
     router = StreamRouter(model, window_samples=600, check_every_samples=30, patience=1, min_samples=300)
     calls = []
     model_reader = model.reader
-    model.reader = lambda window: calls.append(len(window)) or model_reader(window)
+    monkeypatch.setattr(model, "reader", lambda window: calls.append(len(window)) or model_reader(window))
     for v in voltage[:450]:
         router.update(v)
     assert calls and min(calls) >= 300  # nothing is routed on fewer than min_samples

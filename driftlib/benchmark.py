@@ -312,9 +312,10 @@ def _method_seconds(part: dict) -> dict:
 def split_methods(methods, parts: int) -> list[tuple]:
     """``methods`` over at most ``parts`` jobs, in their order within each, about equal in training time.
 
-    Methods that train no network (``labelled_samples_per_session`` 0 with
-    the paper's settings, or only the shared naive model) cost next to
-    nothing and are dealt out last; the others alternate between the jobs.
+    Methods that use no label of a new session (``labelled_samples_per_session``
+    0 with the paper's settings: the baseline and the label-free corrections)
+    cost next to nothing and are dealt out last; the others alternate
+    between the jobs.
     Methods that share their training (:meth:`~driftlib.methods.base.Method.shared_work`,
     e.g. ``driftlib`` and its routing ablation) stay in one job, so it is
     done once.

@@ -156,22 +156,21 @@ class RoutedExperts(Method):
             self.shared_work(), lambda: self._train_experts(tasks, config, shared))
         n = len(tasks)
         matrix = np.zeros((n, n))
-        routes, predictions = [], []
+        routes = []
         for t in range(n):
-            routes.append([self._reader(signatures, t, task.test_voltage_v) for task in tasks])
-            predictions = [self._read(experts, k, tasks, task.test_voltage_v)
-                           for k, task in zip(routes[-1], tasks)]
+            row, predictions, read_seconds = [], [], []
+            for task in tasks:
+                start = time.perf_counter()
+                row.append(self._reader(signatures, t, task.test_voltage_v))
+                predictions.append(self._read(experts, row[-1], tasks, task.test_voltage_v))
+                read_seconds.append(time.perf_counter() - start)
+            routes.append(row)
             matrix[t] = [rmse_deg(pred, task.test_angle_deg) for pred, task in zip(predictions, tasks)]
             if t > 0 and not self.label_free:
                 progress(f"{self.name}: task {t} expert trained in {seconds[t]:.1f} s, "
                          f"RMSE on it {matrix[t, t]:.2f} deg")
         if self.label_free:  # a later task's seconds: routing, re-zeroing and reading it (as rezero's)
-            seconds = list(seconds[:1])
-            for task in tasks[1:]:
-                start = time.perf_counter()
-                k = self._reader(signatures, n - 1, task.test_voltage_v)
-                self._read(experts, k, tasks, task.test_voltage_v)
-                seconds.append(time.perf_counter() - start)
+            seconds = list(seconds[:1]) + read_seconds[1:]
         right = sum(k == j for j, k in enumerate(routes[-1]))
         progress(f"{self.name}: the final model reads {right} of {n} test recordings with their own session's expert")
         labelled = [len(task.train_angle_deg) if t == 0 or not self.label_free else 0
@@ -192,8 +191,7 @@ class RoutedExperts(Method):
         """
         experts = model.experts()
         if self.routing and self.experts:
-            known = {k: signature(model.sessions[k].train_voltage_v, self.signature_config) for k in experts}
-            k = route(signature(voltage_v, self.signature_config), known, self.signature_config)
+            k = self._route_saved(model, experts, voltage_v)
         else:
             k = max(experts)
         offset = np.zeros(model.input_channels)
@@ -202,6 +200,11 @@ class RoutedExperts(Method):
             offset = offset + (rest_level(experts[k], voltage_v, q)
                                - rest_level(experts[k], model.sessions[k].train_voltage_v, q))
         return experts[k], offset, k
+
+    def _route_saved(self, model, experts, voltage_v) -> int:
+        """The saved session with an expert whose training recording's signature is nearest ``voltage_v``'s."""
+        known = {k: signature(model.sessions[k].train_voltage_v, self.signature_config) for k in experts}
+        return route(signature(voltage_v, self.signature_config), known, self.signature_config)
 
     @property
     def can_learn_saved(self) -> bool:
@@ -216,9 +219,7 @@ class RoutedExperts(Method):
                              "model does not keep")
         experts = model.experts()
         if self.experts:
-            known = {k: signature(model.sessions[k].train_voltage_v, self.signature_config) for k in experts}
-            origin = experts[route(signature(task.train_voltage_v, self.signature_config), known,
-                                   self.signature_config)]
+            origin = experts[self._route_saved(model, experts, task.train_voltage_v)]
         else:
             origin = experts[max(experts)]
         t = len(model.sessions)

@@ -49,9 +49,12 @@ Each stage is a small, documented physical model:
    rest pose from the ranges in :class:`RestartRanges`. About one restart in
    four seats the finger pre-bent (rest at 6.5-9 deg); its wire is then
    pre-tensioned, with narrower play, a quicker release and a little more
-   charge per degree. This is our reading of the authors' figures (their two
-   experiments resting at ~8 deg, the base and Exp5, have the two smallest
-   loop areas of nine and the steepest loading branches), not a measured law.
+   charge per degree, and the taut wire stiffens the finger, so the same
+   pressure programme bends it less (x0.8). This is our reading of the
+   authors' figures (their two experiments resting at ~8 deg, the base and
+   Exp5, have the two smallest loop areas of nine and the steepest loading
+   branches, and peak at 65 and 68 deg where the other seven's median is
+   80 deg: 0.81-0.85), not a measured law.
 
 Example
 -------
@@ -152,6 +155,9 @@ class RestartRanges:
     # smallest loop areas of nine, and the steeper loading branches).
     pretension_hysteresis_factor: float = 0.35
     pretension_sensitivity_gain: float = 1.1
+    # ... and adds bending stiffness: the angle a pressure reaches, x this (the authors'
+    # pre-bent experiments peak at 65 and 68 deg, the others at a median of 80: 0.81-0.85).
+    pretension_bending_gain: float = 0.8
 
 
 @dataclass(frozen=True)
@@ -188,6 +194,7 @@ class Restart:
     silicone_coupling: float
     drift_rate_v_per_s: float
     rest_offset_deg: float
+    bending_gain: float = 1.0     # angle reached per pressure, against the nominal finger's
 
 
 def _uniform(rng, bounds):
@@ -210,6 +217,7 @@ def draw_restart(config: TwinConfig, seed) -> Restart:
         silicone_coupling=_uniform(rng, r.silicone_coupling),
         drift_rate_v_per_s=_uniform(rng, r.drift_rate_v_per_s),
         rest_offset_deg=_uniform(rng, r.shifted_rest_offset_deg if shifted else r.rest_offset_deg),
+        bending_gain=r.pretension_bending_gain if shifted else 1.0,
     )
 
 
@@ -334,7 +342,9 @@ def simulate_recording(restart: Restart, config: TwinConfig, rng_seed,
     command_bar, _ = pressure_programme(config, programme)
     # The regulator tracks the command with a short pneumatic lag.
     pressure_bar = _first_order_lag(command_bar, 0.08, dt)
-    bending_deg = act.saturation_angle_deg * np.tanh(pressure_bar / act.saturation_pressure_bar)
+    # The programme aims at angles through the nominal finger's map; a stiffer finger bends less.
+    bending_deg = restart.bending_gain * act.saturation_angle_deg \
+        * np.tanh(pressure_bar / act.saturation_pressure_bar)
 
     # Tip: viscoelastic lag (slower on release), then rate-independent hysteresis, then the rest pose.
     lagged_deg = _loading_release_lag(bending_deg, act.loading_lag_s, restart.release_lag_s, dt)

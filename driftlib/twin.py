@@ -8,7 +8,9 @@ Each stage is a small, documented physical model:
    staircase (rising, falling, paired or irregular). The operator sets one
    of two pulse periods (~150 or ~195 samples at 30 Hz, as in the authors'
    recordings); the regulator ramps the pressure up linearly and the valve
-   vents it in a shorter ramp, then the finger rests at 0 bar. The training
+   vents it in a slightly shorter ramp, then the finger rests at 0 bar for
+   a fifth of the period (the authors' angle pulses are symmetric
+   triangles with 20-30 samples near rest). The training
    and test recordings of an experiment run the same programme (as an
    operator would), each from its own starting pulse.
 2. **Actuator** - a saturating pressure-to-bending map,
@@ -48,9 +50,11 @@ Each stage is a small, documented physical model:
    time constant, play width, release lag, silicone coupling, drift rate and
    rest pose from the ranges in :class:`RestartRanges`. About one restart in
    four seats the finger pre-bent (rest at 6.5-9 deg); its wire is then
-   pre-tensioned, with narrower play, a quicker release and a little more
-   charge per degree, and the taut wire stiffens the finger, so the same
-   pressure programme bends it less (x0.8). This is our reading of the
+   pre-tensioned, with narrower play, a quicker release and a quarter more
+   charge per degree; the silicone hardly drags the taut wire (little
+   undershoot), and the taut wire stiffens the finger, so the same pressure
+   programme bends it less (x0.8) and its loading lag is shorter by as
+   much. This is our reading of the
    authors' figures (their two experiments resting at ~8 deg, the base and
    Exp5, have the two smallest loop areas of nine and the steepest loading
    branches, and peak at 65 and 68 deg where the other seven's median is
@@ -87,10 +91,14 @@ class ProgrammeConfig:
     pulse_periods_s: tuple = (5.0, 6.5)    # the operator's two settings: ~150 or ~195 samples at 30 Hz
     period_probabilities: tuple = (0.67, 0.33)  # 6 of the authors' 9 experiments ran the shorter one
     period_jitter_s: float = 0.08          # rms deviation from the setting (a hand-set timer)
-    rise_fraction: float = 0.50            # part of a period spent inflating (a linear ramp)
-    fall_fraction: float = 0.26            # part spent venting; the rest is at 0 bar
+    # The authors' angle pulses are symmetric triangles with 20-30 samples near rest, so the
+    # valve vents nearly as slowly as the regulator inflates; the slow release adds the rest.
+    rise_fraction: float = 0.46            # part of a period spent inflating (a linear ramp)
+    fall_fraction: float = 0.34            # part spent venting; the rest is at 0 bar
     peak_min_deg: tuple = (8.0, 12.0)      # lowest step of a staircase
-    peak_max_deg: tuple = (50.0, 112.0)    # highest step aimed at (the paper shows 47-111 deg)
+    # Highest step aimed at. The lag and the play keep the tip ~10 % below the aim, so this
+    # range reaches the 47-111 deg the paper's recordings peak at.
+    peak_max_deg: tuple = (52.0, 116.0)
     steps: tuple = (4, 6)                  # staircase levels before it repeats
     patterns: tuple = ("rising", "falling", "paired", "irregular")
 
@@ -138,8 +146,9 @@ class CameraConfig:
 class RestartRanges:
     """Uniform ranges from which each restart of the rig draws its state."""
 
-    offset_v: tuple = (-0.005, 0.018)              # resting voltage after power-up (op-amp offset
-                                                   # plus the charge left on the wire)
+    offset_v: tuple = (-0.012, 0.016)              # resting voltage after power-up (op-amp offset
+                                                   # plus the charge left on the wire); the authors'
+                                                   # first quartiles run -0.008 to +0.040 V, 3 of 9 < 0
     sensitivity_v_per_deg: tuple = (0.0063, 0.0071)  # piezo charge / capacitance, per deg of strain
     leak_time_constant_s: tuple = (600.0, 3000.0)   # R_in * C of the follower input
     hysteresis_width_deg: tuple = (1.0, 4.0)       # largest play width of the tip
@@ -150,13 +159,17 @@ class RestartRanges:
     shifted_rest_offset_deg: tuple = (6.5, 9.0)    # ... and for a restart that seats it pre-bent
     shifted_rest_probability: float = 0.25
     # A finger seated pre-bent holds its wire pre-tensioned: no slack in the
-    # wire's channel, so narrower play, a quicker release and more charge per
-    # degree (the authors' two experiments resting at ~8 deg have the two
-    # smallest loop areas of nine, and the steeper loading branches).
+    # wire's channel, so narrower play, a quicker release, a wire the
+    # silicone around it hardly drags (its coupling x this factor too) and
+    # more charge per degree (the authors' two experiments resting at ~8 deg
+    # have the two smallest loop areas of nine and the steepest loading
+    # branches; 1.25 keeps the restart-to-restart spread of the loading
+    # branch at 4-9 % although their angles start 8 deg higher).
     pretension_hysteresis_factor: float = 0.35
-    pretension_sensitivity_gain: float = 1.1
+    pretension_sensitivity_gain: float = 1.25
     # ... and adds bending stiffness: the angle a pressure reaches, x this (the authors'
     # pre-bent experiments peak at 65 and 68 deg, the others at a median of 80: 0.81-0.85).
+    # A stiffer finger also relaxes faster on loading (a viscoelastic lag eta / k): x this too.
     pretension_bending_gain: float = 0.8
 
 
@@ -214,7 +227,7 @@ def draw_restart(config: TwinConfig, seed) -> Restart:
         leak_time_constant_s=_uniform(rng, r.leak_time_constant_s),
         hysteresis_width_deg=slack * _uniform(rng, r.hysteresis_width_deg),
         release_lag_s=slack * _uniform(rng, r.release_lag_s),
-        silicone_coupling=_uniform(rng, r.silicone_coupling),
+        silicone_coupling=slack * _uniform(rng, r.silicone_coupling),
         drift_rate_v_per_s=_uniform(rng, r.drift_rate_v_per_s),
         rest_offset_deg=_uniform(rng, r.shifted_rest_offset_deg if shifted else r.rest_offset_deg),
         bending_gain=r.pretension_bending_gain if shifted else 1.0,
@@ -347,7 +360,8 @@ def simulate_recording(restart: Restart, config: TwinConfig, rng_seed,
         * np.tanh(pressure_bar / act.saturation_pressure_bar)
 
     # Tip: viscoelastic lag (slower on release), then rate-independent hysteresis, then the rest pose.
-    lagged_deg = _loading_release_lag(bending_deg, act.loading_lag_s, restart.release_lag_s, dt)
+    lagged_deg = _loading_release_lag(bending_deg, act.loading_lag_s * restart.bending_gain,
+                                      restart.release_lag_s, dt)
     tip_deg = _prandtl_ishlinskii(lagged_deg, restart.hysteresis_width_deg, act.hysteresis_operators)
     true_angle_deg = tip_deg + restart.rest_offset_deg
 

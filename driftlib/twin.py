@@ -96,9 +96,8 @@ class ProgrammeConfig:
     rise_fraction: float = 0.46            # part of a period spent inflating (a linear ramp)
     fall_fraction: float = 0.34            # part spent venting; the rest is at 0 bar
     peak_min_deg: tuple = (8.0, 12.0)      # lowest step of a staircase
-    # Highest step aimed at. The lag and the play keep the tip ~10 % below the aim, so this
-    # range reaches the 47-111 deg the paper's recordings peak at.
-    peak_max_deg: tuple = (52.0, 116.0)
+    peak_max_deg: tuple = (52.0, 112.0)    # highest step aimed at (the paper shows 47-111 deg;
+                                           # the lag and the play keep the tip ~10 % below the aim)
     steps: tuple = (4, 6)                  # staircase levels before it repeats
     patterns: tuple = ("rising", "falling", "paired", "irregular")
 
@@ -146,7 +145,7 @@ class CameraConfig:
 class RestartRanges:
     """Uniform ranges from which each restart of the rig draws its state."""
 
-    offset_v: tuple = (-0.012, 0.016)              # resting voltage after power-up (op-amp offset
+    offset_v: tuple = (-0.014, 0.016)              # resting voltage after power-up (op-amp offset
                                                    # plus the charge left on the wire); the authors'
                                                    # first quartiles run -0.008 to +0.040 V, 3 of 9 < 0
     sensitivity_v_per_deg: tuple = (0.0063, 0.0071)  # piezo charge / capacitance, per deg of strain

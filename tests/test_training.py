@@ -37,7 +37,9 @@ def test_fast_engine_equals_plain_loop(tasks, method, variant):
         base = train_base(compared[0], config, seed=3)
         results[engine] = run_method(method, compared, config, seed=3, base=base)
     plain, fast = results["plain"], results["fast"]
-    np.testing.assert_allclose(fast.rmse_matrix, plain.rmse_matrix, rtol=0, atol=1e-3)
+    # 1e-3 deg, or 0.02 % of a larger RMSE: on the default study's third task cl (authors)
+    # differs by 0.0026 deg at 22 deg after 10 epochs of float32 steps in another order.
+    np.testing.assert_allclose(fast.rmse_matrix, plain.rmse_matrix, rtol=2e-4, atol=1e-3)
     for p, f in zip(plain.predictions, fast.predictions):
         np.testing.assert_allclose(f, p, rtol=0, atol=0.02)
     # Same losses epoch by epoch, whichever engine computed them.

@@ -14,11 +14,11 @@ from tests.conftest import ROOT
 SHORT = TrainingConfig(base_epochs=4, baseline_epochs=10, adapt_epochs=10, static_epochs=3)
 # Tasks each method is compared on. On rr_no_adaptive's third task its model
 # already fits well, so the L1 (LwF) term's sign flips on rows where the
-# network and its copy differ by rounding: the plain loop itself moves by
-# 0.006 deg there when its start is perturbed by 1e-7 (relative), so no
-# engine with another summation order can agree to 1e-3. Its step is checked
-# exactly instead (test_compiled_step_gradient_equals_autograd).
-TASKS_COMPARED = {"tl": 3, "rr_no_adaptive": 2, "cl": 3, "joint": 3, "finetune": 3, "ewc": 3}
+# network and its copy differ by rounding: the plain loop itself moves there
+# when its inputs are perturbed at float32's resolution, which is why the
+# bound below is measured, not fixed. Its step is also checked exactly
+# (test_compiled_step_gradient_equals_autograd).
+TASKS_COMPARED = {"tl": 3, "rr_no_adaptive": 3, "cl": 3, "joint": 3, "finetune": 3, "ewc": 3}
 
 
 @pytest.fixture(scope="module")
@@ -27,24 +27,42 @@ def tasks():
     return Task.from_study(load_study(ROOT / "data" / "default"))[:3]
 
 
+def _gaps(a, b) -> dict:
+    """Largest differences of two runs: RMSE matrix and predictions in deg, losses relative."""
+    la, lb = np.array([row[3] for row in a.losses]), np.array([row[3] for row in b.losses])
+    return {"rmse_deg": float(np.abs(a.rmse_matrix - b.rmse_matrix).max()),
+            "prediction_deg": max(float(np.abs(p - q).max()) for p, q in zip(a.predictions, b.predictions)),
+            "loss_relative": float((np.abs(la - lb) / np.abs(lb)).max())}
+
+
+#: What two float32 engines that sum in another order may differ by when training is calm.
+ROUNDING_GAPS = {"rmse_deg": 1e-3, "prediction_deg": 0.02, "loss_relative": 1e-4}
+
+
 @pytest.mark.parametrize("variant", ["paper", "authors"])
 @pytest.mark.parametrize("method", sorted(TASKS_COMPARED))
 def test_fast_engine_equals_plain_loop(tasks, method, variant):
-    results = {}
+    """The fast engine is as close to the plain loop as rounding moves the plain loop itself.
+
+    The bound is the larger of :data:`ROUNDING_GAPS` and three times how far
+    the plain loop moves when its training voltages are scaled by 1 + 1e-6
+    (a change at float32's resolution). Ten epochs amplify rounding on some
+    tasks: with the default study of the second calibration, cl with the
+    authors' L1 LwF differs on its third task by 0.0014 deg of RMSE, 0.033
+    deg in a sample and 1.5e-4 in a loss, and the plain loop from itself
+    under that perturbation by 0.0014 and 0.031 deg.
+    """
     compared = tasks[:TASKS_COMPARED[method]]
-    for engine in ("plain", "fast"):
+    perturbed = [replace(t, train_voltage_v=t.train_voltage_v * (1 + 1e-6)) for t in compared]
+
+    def run(engine, recordings):
         config = replace(SHORT, engine=engine, variant=variant)
-        base = train_base(compared[0], config, seed=3)
-        results[engine] = run_method(method, compared, config, seed=3, base=base)
-    plain, fast = results["plain"], results["fast"]
-    # 1e-3 deg, or 0.02 % of a larger RMSE: on the default study's third task cl (authors)
-    # differs by 0.0026 deg at 22 deg after 10 epochs of float32 steps in another order.
-    np.testing.assert_allclose(fast.rmse_matrix, plain.rmse_matrix, rtol=2e-4, atol=1e-3)
-    for p, f in zip(plain.predictions, fast.predictions):
-        np.testing.assert_allclose(f, p, rtol=0, atol=0.02)
-    # Same losses epoch by epoch, whichever engine computed them.
-    np.testing.assert_allclose([row[3] for row in fast.losses], [row[3] for row in plain.losses],
-                               rtol=1e-4)
+        return run_method(method, recordings, config, seed=3, base=train_base(recordings[0], config, seed=3))
+
+    plain = run("plain", compared)
+    engine_gap, own_gap = _gaps(run("fast", compared), plain), _gaps(run("plain", perturbed), plain)
+    for key, floor in ROUNDING_GAPS.items():
+        assert engine_gap[key] <= max(floor, 3 * own_gap[key]), (key, engine_gap, own_gap)
 
 
 def test_fast_engine_equals_plain_loop_for_the_baseline(tasks):

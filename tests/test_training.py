@@ -14,11 +14,12 @@ from tests.conftest import ROOT
 SHORT = TrainingConfig(base_epochs=4, baseline_epochs=10, adapt_epochs=10, static_epochs=3)
 # Tasks each method is compared on. On rr_no_adaptive's third task its model
 # already fits well, so the L1 (LwF) term's sign flips on rows where the
-# network and its copy differ by rounding: the plain loop itself moves there
-# when its inputs are perturbed at float32's resolution, which is why the
-# bound below is measured, not fixed. Its step is also checked exactly
+# network and its copy differ by rounding: there the plain loop itself moves
+# by 0.16 deg of RMSE when its training voltages are scaled by 1 + 1e-6, too
+# much for a comparison to mean anything, so it is compared on two tasks
+# (0.004 deg). Its step is also checked exactly
 # (test_compiled_step_gradient_equals_autograd).
-TASKS_COMPARED = {"tl": 3, "rr_no_adaptive": 3, "cl": 3, "joint": 3, "finetune": 3, "ewc": 3}
+TASKS_COMPARED = {"tl": 3, "rr_no_adaptive": 2, "cl": 3, "joint": 3, "finetune": 3, "ewc": 3}
 
 
 @pytest.fixture(scope="module")
@@ -61,6 +62,8 @@ def test_fast_engine_equals_plain_loop(tasks, method, variant):
 
     plain = run("plain", compared)
     engine_gap, own_gap = _gaps(run("fast", compared), plain), _gaps(run("plain", perturbed), plain)
+    # The bound only means something while rounding stays small (else compare fewer tasks).
+    assert own_gap["rmse_deg"] <= 0.01 and own_gap["prediction_deg"] <= 0.1, own_gap
     for key, floor in ROUNDING_GAPS.items():
         assert engine_gap[key] <= max(floor, 3 * own_gap[key]), (key, engine_gap, own_gap)
 

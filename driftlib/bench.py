@@ -36,6 +36,7 @@ from .hysteresis import ensure_base
 from .live import inference_benchmark
 from .methods import get_method, resolve
 from .methods.base import ContinualMethod
+from .network import DriftNet
 from .reproduce import peak_rss_mb
 from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, train_base
 from .training import load_kernels
@@ -67,7 +68,9 @@ def step_breakdown_ms(net, steps: int = 300) -> dict:
     the LSTM's forward and backward alone, the MLP's (LSTM features to
     angle) alone, Adam's update, and whole steps without and with a replay
     batch; then the fast engine's compiled step (loss, gradient and flat
-    Adam update of the whole network), without and with a replay batch.
+    Adam update of the whole network), without and with a replay batch, on
+    ``net`` (for the paper's base model: tied hidden units, so one is
+    computed) and on a freshly initialised network (``*_untied``: 256).
     """
     import torch
 
@@ -104,9 +107,12 @@ def step_breakdown_ms(net, steps: int = 300) -> dict:
     step(False)
     out["adam_step"] = timed(optimizer.step)
     out["step"], out["step_with_replay"] = timed(lambda: step(False)), timed(lambda: step(True))
-    for replay in (False, True):  # the fast engine's compiled step, and its Adam update
-        flat_step = _compiled_step(net, x, y, replay)
-        out["compiled_step_with_replay" if replay else "compiled_step"] = timed(flat_step)
+    # The fast engine's compiled step and its Adam update: on ``net`` (the paper's base
+    # model: tied hidden units, one computed) and on an ordinary network (256 units).
+    untied = DriftNet.create(1, net.input_channels)
+    for name, model in (("compiled_step", net), ("compiled_step_untied", untied)):
+        for replay in (False, True):
+            out[name + ("_with_replay" if replay else "")] = timed(_compiled_step(model, x, y, replay))
     return out
 
 
@@ -114,7 +120,7 @@ def _compiled_step(net, x, y, replay: bool):
     """One whole-network step of the fast engine as a callable (loss, gradient, Adam update)."""
     import numpy as np
 
-    from .network_kernel import network_step, parameter_sizes
+    from .network_kernel import dynamic_offset, network_step, parameter_sizes
     from .training import FlatAdam, _flat_parameters, _network_dims, _Sequences
 
     xs, ys = ([x, x], [y, y]) if replay else ([x], [y])
@@ -123,10 +129,11 @@ def _compiled_step(net, x, y, replay: bool):
     adam = FlatAdam.over(flat, flat.clone())
     dims = _network_dims(net)
     sizes, flat_np, grad_np = parameter_sizes(net), flat.numpy(), adam.grad.numpy()
+    tied = adam.tie(dynamic_offset(sizes), int(dims[2]), int(dims[3]))
 
     def step():
         network_step(seq.x, seq.lengths, seq.rows, seq.y, seq.grad_scale, seq.n_current, seq.previous_out,
-                     0.0, flat_np, grad_np, sizes, dims, True, *seq.buffers(), seq.dh, seq.dgates)
+                     0.0, flat_np, grad_np, sizes, dims, True, tied, *seq.buffers(), seq.dh, seq.dgates)
         adam.step()
 
     return step

@@ -28,7 +28,8 @@ import numpy as np
 
 from .lstm_kernel import lstm_backward, lstm_forward
 
-__all__ = ["parameter_sizes", "network_forward", "network_step", "dynamic_step", "adam_update"]
+__all__ = ["parameter_sizes", "network_forward", "network_step", "dynamic_step", "adam_update", "anchor_gradient",
+           "dynamic_offset", "all_segments", "tied_segments", "is_tied", "untie", "dynamic_epoch", "network_epoch"]
 
 
 def parameter_sizes(net) -> np.ndarray:
@@ -59,13 +60,9 @@ def _add_bias_relu(z, bias):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def network_forward(x, lengths, rows, flat, sizes, dims, h, c, acts, tanh_c):
-    """Angles (deg) of the ``rows`` of the padded sequences ``x`` (B, T, C); fills the LSTM's buffers.
-
-    Returns ``(h_rows, features, hidden, out)``: the activations a backward pass needs.
-    """
-    hidden, n_in, features, width = dims[0], dims[1], dims[2], dims[3]
-    w_ih, w_hh, b_ih, b_hh, w_lin, b_lin, w1, b1, w2, b2 = _split(flat, sizes, hidden, n_in, features, width)
+def _static_forward(x, lengths, rows, w_ih, w_hh, b_ih, b_hh, w_lin, b_lin, h, c, acts, tanh_c):
+    """The LSTM over the padded sequences and Linear(16, 64) + ReLU on the ``rows``: (h_rows, features)."""
+    hidden, n_in = w_hh.shape[1], w_ih.shape[1]
     n_seq, steps = x.shape[0], x.shape[1]
     xg = np.empty((n_seq, steps, 4 * hidden), np.float32)
     bias = b_ih + b_hh
@@ -86,6 +83,18 @@ def network_forward(x, lengths, rows, flat, sizes, dims, h, c, acts, tanh_c):
         h_rows[r] = h_flat[rows[r]]
     feats = np.dot(h_rows, w_lin.T)
     _add_bias_relu(feats, b_lin)
+    return h_rows, feats
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def network_forward(x, lengths, rows, flat, sizes, dims, h, c, acts, tanh_c):
+    """Angles (deg) of the ``rows`` of the padded sequences ``x`` (B, T, C); fills the LSTM's buffers.
+
+    Returns ``(h_rows, features, hidden, out)``: the activations a backward pass needs.
+    """
+    hidden, n_in, features, width = dims[0], dims[1], dims[2], dims[3]
+    w_ih, w_hh, b_ih, b_hh, w_lin, b_lin, w1, b1, w2, b2 = _split(flat, sizes, hidden, n_in, features, width)
+    h_rows, feats = _static_forward(x, lengths, rows, w_ih, w_hh, b_ih, b_hh, w_lin, b_lin, h, c, acts, tanh_c)
     hid = np.dot(feats, w1.T)
     _add_bias_relu(hid, b1)
     out = np.dot(hid, w2) + b2[0]
@@ -140,42 +149,94 @@ def _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, train_dynami
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def dynamic_step(feats, y, grad_scale, n_current, previous_out, lwf, flat, grad, features, width):
+def _dynamic_loss_gradient(feats, y, grad_scale, n_current, previous_out, lwf, w1, b1, w2, b2,
+                           g_w1, g_b1, g_w2, g_b2, train_dynamic, need_dfeats, tied):
+    """The dynamic part on ``feats`` (N, 64): the loss, its gradient into ``g_*``, and d(loss)/d(feats).
+
+    ``tied``: every hidden unit has the same weights (equal rows of ``w1``,
+    equal entries of ``b1`` and ``w2``), as from the authors' all-ones start.
+    Units that start equal get equal gradients and equal Adam updates, so
+    they stay equal (exactly, in float32, in either engine); the step then
+    computes one unit and counts it ``width`` times, instead of three
+    (N x 64 x 256) matrix products. Only unit 0's gradient slots are written
+    (row 0 of ``g_w1``, ``g_b1[0]``, ``g_w2[0]``): the update covers only
+    those (:func:`tied_segments`) and :func:`untie` copies them out after the
+    phase. Sums of ``width`` equal terms become one product, the only
+    difference from the untied arithmetic (float32 rounding).
+    ``dfeats`` is (0, 0) unless ``need_dfeats``.
+    """
+    n_rows, features = feats.shape
+    width = w1.shape[0]
+    if not tied:
+        hid = np.dot(feats, w1.T)
+        _add_bias_relu(hid, b1)
+        out = np.dot(hid, w2) + b2[0]
+        dout, loss = _output_gradient(out, y, grad_scale, n_current, previous_out, lwf)
+        dhid = _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, train_dynamic)
+        if need_dfeats:
+            return loss, np.dot(dhid, w1)
+        return loss, np.empty((0, 0), np.float32)
+    count = np.float32(width)
+    unit = np.empty(n_rows, np.float32)
+    out = np.empty(n_rows, np.float32)
+    for r in range(n_rows):
+        z = b1[0]
+        for k in range(features):
+            z += feats[r, k] * w1[0, k]
+        unit[r] = z if z > 0 else np.float32(0.0)
+        out[r] = count * (unit[r] * w2[0]) + b2[0]
+    dout, loss = _output_gradient(out, y, grad_scale, n_current, previous_out, lwf)
+    dunit = np.empty(n_rows, np.float32)
+    for r in range(n_rows):
+        dunit[r] = dout[r] * w2[0] if unit[r] > 0 else np.float32(0.0)
+    if train_dynamic:
+        g_b1[0] = np.sum(dunit)
+        g_w2[0] = np.dot(unit, dout)
+        g_b2[0] = np.sum(dout)
+        g_w1[0, :] = np.dot(dunit, feats)
+    if not need_dfeats:
+        return loss, np.empty((0, 0), np.float32)
+    dfeats = np.empty((n_rows, features), np.float32)
+    for r in range(n_rows):
+        d = count * dunit[r]
+        for k in range(features):
+            dfeats[r, k] = d * w1[0, k]
+    return loss, dfeats
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def dynamic_step(feats, y, grad_scale, n_current, previous_out, lwf, flat, grad, features, width, tied):
     """Loss and gradient of the dynamic part alone, on fixed static features (N, 64).
 
     ``flat``/``grad`` hold the dynamic part's parameters only (``hidden.weight,
-    hidden.bias, out.weight, out.bias``).
+    hidden.bias, out.weight, out.bias``). ``tied``: see :func:`_dynamic_loss_gradient`.
     """
     w1 = flat[:width * features].reshape((width, features))
     b1, w2, b2 = flat[width * features:width * (features + 1)], flat[width * (features + 1):-1], flat[-1:]
     g_w1 = grad[:width * features].reshape((width, features))
     g_b1, g_w2, g_b2 = grad[width * features:width * (features + 1)], grad[width * (features + 1):-1], grad[-1:]
-    hid = np.dot(feats, w1.T)
-    _add_bias_relu(hid, b1)
-    out = np.dot(hid, w2) + b2[0]
-    dout, loss = _output_gradient(out, y, grad_scale, n_current, previous_out, lwf)
-    _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, True)
-    return loss
+    return _dynamic_loss_gradient(feats, y, grad_scale, n_current, previous_out, lwf, w1, b1, w2, b2,
+                                  g_w1, g_b1, g_w2, g_b2, True, False, tied)[0]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def network_step(x, lengths, rows, y, grad_scale, n_current, previous_out, lwf, flat, grad, sizes, dims,
-                 train_dynamic, h, c, acts, tanh_c, dh, dgates):
+                 train_dynamic, tied, h, c, acts, tanh_c, dh, dgates):
     """Loss of one step (the sum of its weighted terms) and its gradient into ``grad``.
 
     y, grad_scale : (N,) targets and ``2 w / n`` of each row's MSE term.
     previous_out : (n_current,) the previous model's outputs for the LwF
         term on the current rows (ignored when ``lwf`` is 0).
+    tied : the dynamic part's hidden units are equal (:func:`_dynamic_loss_gradient`).
     """
     hidden, n_in, features, width = dims[0], dims[1], dims[2], dims[3]
     w_ih, w_hh, b_ih, b_hh, w_lin, b_lin, w1, b1, w2, b2 = _split(flat, sizes, hidden, n_in, features, width)
     g_ih, g_hh, g_bih, g_bhh, g_lin, g_blin, g_w1, g_b1, g_w2, g_b2 = _split(grad, sizes, hidden, n_in,
                                                                             features, width)
-    h_rows, feats, hid, out = network_forward(x, lengths, rows, flat, sizes, dims, h, c, acts, tanh_c)
-    dout, loss = _output_gradient(out, y, grad_scale, n_current, previous_out, lwf)
-    dhid = _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, train_dynamic)
+    h_rows, feats = _static_forward(x, lengths, rows, w_ih, w_hh, b_ih, b_hh, w_lin, b_lin, h, c, acts, tanh_c)
+    loss, dfeats = _dynamic_loss_gradient(feats, y, grad_scale, n_current, previous_out, lwf, w1, b1, w2, b2,
+                                          g_w1, g_b1, g_w2, g_b2, train_dynamic, True, tied)
     # Linear(16, 64) and its ReLU.
-    dfeats = np.dot(dhid, w1)
     n_rows = rows.shape[0]
     g_blin[:] = np.float32(0.0)
     for r in range(n_rows):
@@ -206,10 +267,58 @@ def network_step(x, lengths, rows, y, grad_scale, n_current, previous_out, lwf, 
     return loss
 
 
+def dynamic_offset(sizes) -> int:
+    """Where the dynamic part starts in the whole network's flat vector (after the static part's six tensors)."""
+    return int(np.sum(sizes[:6]))
+
+
+def all_segments(n: int) -> np.ndarray:
+    """The segments (:func:`tied_segments`) of a whole flat vector of ``n`` entries: one, counted once."""
+    return np.array([[0, n, 1]], dtype=np.int64)
+
+
+def tied_segments(offset: int, features: int, width: int) -> np.ndarray:
+    """(start, end, copies) of the entries an update of tied units touches, in a flat vector.
+
+    The vector's dynamic part starts at ``offset`` (0 for the dynamic part
+    alone; the static part's entries before it are one segment, counted
+    once). With tied units (:func:`_dynamic_loss_gradient`) only unit 0's
+    entries are updated: row 0 of ``hidden.weight``, ``hidden.bias[0]`` and
+    ``out.weight[0]``, each standing for ``width`` copies, and ``out.bias``.
+    """
+    w1_end = offset + width * features
+    rows = [[offset, offset + features, width], [w1_end, w1_end + 1, width],
+            [w1_end + width, w1_end + width + 1, width], [w1_end + 2 * width, w1_end + 2 * width + 1, 1]]
+    if offset:
+        rows.insert(0, [0, offset, 1])
+    return np.array(rows, dtype=np.int64)
+
+
+def _dynamic_views(vector, offset, features, width):
+    w1_end = offset + width * features
+    return (vector[offset:w1_end].reshape(width, features), vector[w1_end:w1_end + width],
+            vector[w1_end + width:w1_end + 2 * width])
+
+
+def is_tied(vector, offset: int, features: int, width: int) -> bool:
+    """Whether every hidden unit of the dynamic part in ``vector`` (flat, numpy) has unit 0's values, exactly."""
+    w1, b1, w2 = _dynamic_views(vector, offset, features, width)
+    return bool((w1 == w1[0]).all() and (b1 == b1[0]).all() and (w2 == w2[0]).all())
+
+
+def untie(vector, offset: int, features: int, width: int) -> None:
+    """Copy unit 0's entries to every hidden unit, in place: what the update of tied units leaves to do."""
+    w1, b1, w2 = _dynamic_views(vector, offset, features, width)
+    w1[1:] = w1[0]
+    b1[1:] = b1[0]
+    w2[1:] = w2[0]
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def adam_update(param, grad, m, v, step, lr, beta1, beta2, eps, weight_decay):
+def adam_update(param, grad, m, v, step, lr, beta1, beta2, eps, weight_decay, segments):
     """One step of ``torch.optim.Adam`` (L2 weight decay, no amsgrad) over flat vectors, in place.
 
+    Only the entries in ``segments`` ((K, 3) start, end, copies) are updated.
     ``step`` counts from 1 (the bias corrections). The arithmetic is torch's,
     in its order: g += wd * p; m += (g - m)(1 - b1); v = b2 v + (1 - b2) g^2;
     p -= lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps).
@@ -218,8 +327,77 @@ def adam_update(param, grad, m, v, step, lr, beta1, beta2, eps, weight_decay):
     correction = np.float32(np.sqrt(1.0 - beta2 ** step))
     keep_m, keep_v = np.float32(1.0 - beta1), np.float32(1.0 - beta2)
     b2, decay, eps32 = np.float32(beta2), np.float32(weight_decay), np.float32(eps)
-    for k in range(param.shape[0]):
-        g = grad[k] + decay * param[k]
-        m[k] += (g - m[k]) * keep_m
-        v[k] = v[k] * b2 + keep_v * g * g
-        param[k] -= step_size * (m[k] / (np.sqrt(v[k]) / correction + eps32))
+    for s in range(segments.shape[0]):
+        for k in range(segments[s, 0], segments[s, 1]):
+            g = grad[k] + decay * param[k]
+            m[k] += (g - m[k]) * keep_m
+            v[k] = v[k] * b2 + keep_v * g * g
+            param[k] -= step_size * (m[k] / (np.sqrt(v[k]) / correction + eps32))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def anchor_gradient(param, grad, scale, anchor, segments):
+    """Add EWC's anchor gradient ``scale * (param - anchor)`` to ``grad`` over ``segments``; return its penalty.
+
+    The penalty is ``0.5 * sum scale (param - anchor)^2`` over the same
+    entries, each counted as many times as its segment's ``copies``.
+    """
+    total = 0.0
+    for s in range(segments.shape[0]):
+        part = 0.0
+        for k in range(segments[s, 0], segments[s, 1]):
+            offset = param[k] - anchor[k]
+            term = scale[k] * offset
+            grad[k] += term
+            part += term * offset
+        total += part * segments[s, 2]
+    return 0.5 * total
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def dynamic_epoch(pair_ids, feats, n_rows, y, grad_scale, n_current, previous_out, lwf, flat, grad, features,
+                  width, tied, m, v, first_step, lr, beta1, beta2, eps, weight_decay, segments):
+    """One epoch of the dynamic-only phase: for each pair in ``pair_ids``, :func:`dynamic_step` and Adam.
+
+    Pair ``p``'s rows are ``feats[p, :n_rows[p]]`` (with ``y``, ``grad_scale``
+    alike) and its LwF targets ``previous_out[p, :n_current[p]]``. Adam's
+    step counts on from ``first_step``. Returns the sum of the steps' losses.
+    The same calls in the same order as one Python call per step, without
+    the ~20 us a call costs to dispatch.
+    """
+    total = 0.0
+    for s in range(pair_ids.shape[0]):
+        p = pair_ids[s]
+        n, n_cur = n_rows[p], n_current[p]
+        total += dynamic_step(feats[p, :n], y[p, :n], grad_scale[p, :n], n_cur, previous_out[p, :n_cur], lwf,
+                              flat, grad, features, width, tied)
+        adam_update(flat, grad, m, v, first_step + s, lr, beta1, beta2, eps, weight_decay, segments)
+    return total
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def network_epoch(pair_ids, x, lengths, rows, n_rows, y, grad_scale, n_current, previous_out, lwf, flat, grad,
+                  sizes, dims, train_dynamic, tied, h, c, acts, tanh_c, dh, dgates, n_train, anchor_scale,
+                  anchored, m, v, first_step, lr, beta1, beta2, eps, weight_decay, segments):
+    """One epoch of a static or whole-network phase: per pair, :func:`network_step`, the anchor, Adam.
+
+    Pair ``p`` is the padded sequences ``x[p]`` (S, T, C) with ``lengths[p]``
+    and its rows ``rows[p, :n_rows[p]]`` (indices into S*T); ``y``,
+    ``grad_scale`` and ``previous_out`` as in :func:`dynamic_epoch`. The
+    LSTM's buffers are shared by every pair (a step reads nothing past a
+    sequence's length). Adam updates the first ``n_train`` entries.
+    ``anchor_scale`` of length 0 means no anchor. Returns the sum of the
+    steps' losses.
+    """
+    param, train_grad = flat[:n_train], grad[:n_train]
+    total = 0.0
+    for s in range(pair_ids.shape[0]):
+        p = pair_ids[s]
+        n, n_cur = n_rows[p], n_current[p]
+        total += network_step(x[p], lengths[p], rows[p, :n], y[p, :n], grad_scale[p, :n], n_cur,
+                              previous_out[p, :n_cur], lwf, flat, grad, sizes, dims, train_dynamic, tied,
+                              h, c, acts, tanh_c, dh, dgates)
+        if anchor_scale.shape[0]:
+            total += anchor_gradient(param, train_grad, anchor_scale, anchored, segments)
+        adam_update(param, train_grad, m, v, first_step + s, lr, beta1, beta2, eps, weight_decay, segments)
+    return total

@@ -18,9 +18,11 @@ dynamic part or both. :func:`run_phase` runs a phase with either engine:
              and Adam update over one flat parameter vector (no autograd
              graph, no optimizer bookkeeping per tensor). A phase that
              trains the static part (alone or with the dynamic part) runs
-             each step as one compiled call (:mod:`driftlib.network_kernel`:
+             each epoch as one compiled call (:mod:`driftlib.network_kernel`:
              the LSTM's recurrence forward and backward in numba, the
-             large products in BLAS). The update is the same as
+             large products in BLAS). When the dynamic part's hidden units
+             are tied (equal weights, as from the authors' all-ones start:
+             they then stay equal), a step computes one unit instead of 256. The update is the same as
              ``torch.optim.Adam(weight_decay=...)``; a step's loss and
              gradient equal autograd's, and short runs agree with the plain
              loop to float32 rounding (tests/test_training.py). Over the
@@ -145,11 +147,15 @@ class FlatAdam:
 
     Parameters are views into ``self.param``, so one update is one compiled
     pass over the vector (:func:`driftlib.network_kernel.adam_update`)
-    whatever the number of tensors.
+    whatever the number of tensors. ``segments`` ((K, 3) start, end, copies;
+    the whole vector by default) are the entries an update touches: with
+    tied hidden units only unit 0's (:func:`driftlib.network_kernel.tied_segments`).
     """
 
     def __init__(self, tensors, lr=1e-3, betas=(0.9, 0.999), eps=1e-8, weight_decay=0.0,
                  state=None):
+        from .network_kernel import all_segments
+
         self.shapes = [t.shape for t in tensors]
         self.param = torch.cat([t.detach().reshape(-1) for t in tensors]).clone()
         self.grad = torch.zeros_like(self.param)
@@ -159,6 +165,7 @@ class FlatAdam:
         self.step_count = 0
         if state is not None:  # continue a torch Adam's moments (the authors' variant)
             self.m, self.v, self.step_count = state
+        self.segments = all_segments(self.param.numel())
 
     @classmethod
     def over(cls, param: torch.Tensor, grad: torch.Tensor, **kwargs) -> "FlatAdam":
@@ -166,6 +173,33 @@ class FlatAdam:
         adam = cls([param], **kwargs)
         adam.param, adam.grad = param, grad
         return adam
+
+    def tie(self, offset: int, features: int, width: int) -> bool:
+        """Update only unit 0 of the dynamic part (starting at ``offset``) if its units are tied, exactly.
+
+        Tied means equal weights for every hidden unit, in the parameters
+        and in Adam's moments; then every unit's update is unit 0's
+        (:func:`driftlib.network_kernel.tied_segments`). Returns whether it
+        tied; :meth:`untie` copies unit 0 out afterwards.
+        """
+        from .network_kernel import is_tied, tied_segments
+
+        tied = all(is_tied(t.numpy(), offset, features, width) for t in (self.param, self.m, self.v))
+        if tied:
+            self.segments = tied_segments(offset, features, width)
+            self._tie = (offset, features, width)
+        return tied
+
+    def untie(self) -> None:
+        """After a tied phase: every hidden unit's parameters and moments set to unit 0's."""
+        from .network_kernel import all_segments, untie
+
+        if getattr(self, "_tie", None) is None:
+            return
+        for t in (self.param, self.m, self.v):
+            untie(t.numpy(), *self._tie)
+        self._tie = None
+        self.segments = all_segments(self.param.numel())
 
     def views(self, flat):
         out, start = [], 0
@@ -181,7 +215,7 @@ class FlatAdam:
 
         self.step_count += 1
         adam_update(self.param.numpy(), self.grad.numpy(), self.m.numpy(), self.v.numpy(), self.step_count,
-                    self.lr, self.betas[0], self.betas[1], self.eps, self.weight_decay)
+                    self.lr, self.betas[0], self.betas[1], self.eps, self.weight_decay, self.segments)
 
 
 def _adam_state(optimizer, params):
@@ -196,35 +230,60 @@ def _adam_state(optimizer, params):
 
 
 def _schedule(epochs: int, n_current: int, n_replay: int):
-    """Per epoch, the (current batch, replay batch) index pair of each step, as the plain loop pairs them.
+    """The (current batch, replay batch) pairs of a phase and, per epoch and step, which pair it takes.
 
-    Replay batches cycle on across epochs: step s (counted from 0 over the
-    phase) takes replay batch ``s mod n_replay`` (0 when there is none).
+    Pairs as the plain loop makes them: replay batches cycle on across
+    epochs, so step s (counted from 0 over the phase) takes replay batch
+    ``s mod n_replay`` (0 when there is none). Returns ``(pairs, ids)``:
+    the distinct pairs in order of first use and an (epochs, n_current)
+    array of indices into them.
     """
+    pairs, index = [], {}
+    ids = np.empty((epochs, n_current), np.int64)
     for epoch in range(epochs):
-        first = epoch * n_current
-        yield epoch, [(i, (first + i) % n_replay if n_replay else 0) for i in range(n_current)]
+        for i in range(n_current):
+            key = (i, (epoch * n_current + i) % n_replay if n_replay else 0)
+            if key not in index:
+                index[key] = len(pairs)
+                pairs.append(key)
+            ids[epoch, i] = index[key]
+    return pairs, ids
+
+
+def _padded(rows: list[np.ndarray], width: int | None = None) -> np.ndarray:
+    """Arrays of different lengths as the rows of one zero-padded float32 array."""
+    width = width or max(len(r) for r in rows)
+    out = np.zeros((len(rows), width) + rows[0].shape[1:], np.float32)
+    for p, r in enumerate(rows):
+        out[p, :len(r)] = r
+    return out
+
+
+def _adam_args(adam):
+    return (adam.m.numpy(), adam.v.numpy(), adam.step_count + 1, adam.lr, adam.betas[0], adam.betas[1], adam.eps,
+            adam.weight_decay, adam.segments)
 
 
 @torch.no_grad()
 def _fast_dynamic_phase(net, current, replay, previous_out, epochs, optimizer_args, weights,
                         on_epoch):
-    """Dynamic part only, on precomputed static features; one compiled call per step.
+    """Dynamic part only, on precomputed static features; one compiled call per epoch.
 
     The current batch and its replay batch are stacked into one matrix, so a
     step is two large matrix products forward and two backward
-    (:func:`driftlib.network_kernel.dynamic_step`). Everything that does
-    not change within the phase (features, targets, per-row loss scales) is
-    prepared once per (current batch, replay batch) pair.
+    (:func:`driftlib.network_kernel.dynamic_step`; with tied hidden units,
+    vector products). Everything that does not change within the phase
+    (features, targets, per-row loss scales) is prepared once per (current
+    batch, replay batch) pair; an epoch's steps then run in one call
+    (:func:`driftlib.network_kernel.dynamic_epoch`).
     """
-    from .network_kernel import dynamic_step
+    from .network_kernel import dynamic_epoch
 
     dyn = net.dynamic
     n_cur = len(current)
     n_rep = len(replay) if replay is not None else 0
     feats = [net.static(x) for x in current.x]                      # each (n, 64)
     rep_feats = [net.static(x) for x in replay.x] if n_rep else []
-    no_previous = np.zeros(0, np.float32)
 
     def stack(i, k):
         n = feats[i].shape[0]
@@ -236,27 +295,28 @@ def _fast_dynamic_phase(net, current, replay, previous_out, epochs, optimizer_ar
             parts_f.append(rep_feats[k])
             parts_y.append(replay.y[k].reshape(-1))
             grad_scale.append(torch.full((r,), 2.0 * weights.replay / r))
-        previous = previous_out[i].numpy() if previous_out is not None else no_previous
-        return (torch.cat(parts_f).numpy(), torch.cat(parts_y).numpy(), torch.cat(grad_scale).numpy(), n,
-                np.ascontiguousarray(previous, np.float32))
+        previous = previous_out[i].numpy() if previous_out is not None else np.zeros(n, np.float32)
+        return torch.cat(parts_f).numpy(), torch.cat(parts_y).numpy(), torch.cat(grad_scale).numpy(), previous
 
-    # (i, k) pairs repeat across epochs, so their stacked inputs are made once.
-    pairs = {}
+    pairs, ids = _schedule(epochs, n_cur, n_rep)
+    stacked = [stack(*key) for key in pairs]
+    f_all, y_all, scale_all = (_padded([part[j] for part in stacked]) for j in range(3))
+    previous_all = _padded([part[3] for part in stacked])
+    n_rows = np.array([len(part[1]) for part in stacked], np.int64)
+    n_current = np.array([len(part[3]) for part in stacked], np.int64)
     params = [dyn.hidden.weight, dyn.hidden.bias, dyn.out.weight, dyn.out.bias]
     adam = FlatAdam(params, **optimizer_args)
     flat, grad = adam.param.numpy(), adam.grad.numpy()
     lwf = float(weights.lwf) if previous_out is not None else 0.0
     features, width = dyn.hidden.in_features, dyn.hidden.out_features
-    for epoch, steps in _schedule(epochs, n_cur, n_rep):
-        total = 0.0
-        for key in steps:
-            if key not in pairs:
-                pairs[key] = stack(*key)
-            f_all, y_all, grad_scale, n, previous = pairs[key]
-            total += dynamic_step(f_all, y_all, grad_scale, n, previous, lwf, flat, grad, features, width)
-            adam.step()
+    tied = adam.tie(0, features, width)
+    for epoch in range(epochs):
+        total = dynamic_epoch(ids[epoch], f_all, n_rows, y_all, scale_all, n_current, previous_all, lwf, flat, grad,
+                              features, width, tied, *_adam_args(adam))
+        adam.step_count += n_cur
         if on_epoch:
             on_epoch(epoch, total / n_cur)
+    adam.untie()
     for p, v in zip(params, adam.views(adam.param)):
         p.copy_(v)
 
@@ -283,15 +343,16 @@ class QuadraticAnchor:
 class _Sequences:
     """A current batch and its replay batch as padded sequences for the compiled step.
 
-    ``x`` is (B, T, C) with zeros past each sequence's length; ``rows``
-    picks the B*T flattened time steps that are real samples, current batch
-    first, in the order of ``y`` and ``grad_scale``. The LSTM's buffers are
-    kept with the pair, so rows past a sequence's length stay zero.
+    ``x`` is (B, T, C) with zeros past each sequence's length (T: the
+    longest, or ``steps``); ``rows`` picks the B*T flattened time steps that
+    are real samples, current batch first, in the order of ``y`` and
+    ``grad_scale``. With ``buffers`` it also holds the LSTM's buffers for a
+    step (a step reads nothing in them past a sequence's length).
     """
 
-    def __init__(self, xs, ys, scales, hidden):
+    def __init__(self, xs, ys, scales, hidden, steps: int | None = None, buffers: bool = True):
         self.lengths = np.array([len(x) for x in xs], dtype=np.int64)
-        n_seq, steps, n_in = len(xs), int(self.lengths.max()), xs[0].shape[1]
+        n_seq, steps, n_in = len(xs), steps or int(self.lengths.max()), xs[0].shape[1]
         self.x = np.zeros((n_seq, steps, n_in), np.float32)
         for b, x in enumerate(xs):
             self.x[b, :len(x)] = x.numpy()
@@ -300,6 +361,8 @@ class _Sequences:
         self.grad_scale = np.concatenate([np.full(len(x), s, np.float32) for x, s in zip(xs, scales)])
         self.n_current = len(xs[0])
         self.previous_out = np.zeros(self.n_current, np.float32)
+        if not buffers:
+            return
         self.h = np.zeros((n_seq, steps, hidden), np.float32)
         self.c, self.tanh_c, self.dh = (np.zeros_like(self.h) for _ in range(3))
         self.acts = np.zeros((n_seq, steps, 4 * hidden), np.float32)
@@ -307,6 +370,20 @@ class _Sequences:
 
     def buffers(self):
         return self.h, self.c, self.acts, self.tanh_c
+
+
+class _Pairs:
+    """The :class:`_Sequences` of a phase's pairs (same B and T) stacked for :func:`network_epoch`."""
+
+    def __init__(self, sequences: list[_Sequences]):
+        self.x = np.stack([seq.x for seq in sequences])
+        self.lengths = np.stack([seq.lengths for seq in sequences])
+        self.rows = np.stack([np.pad(seq.rows, (0, self.x.shape[1] * self.x.shape[2] - len(seq.rows)))
+                              for seq in sequences])
+        self.n_rows = np.array([len(seq.rows) for seq in sequences], np.int64)
+        self.y, self.grad_scale = _padded([seq.y for seq in sequences]), _padded([seq.grad_scale for seq in sequences])
+        self.n_current = np.array([seq.n_current for seq in sequences], np.int64)
+        self.previous_out = _padded([seq.previous_out for seq in sequences])
 
 
 def _network_dims(net) -> np.ndarray:
@@ -323,7 +400,7 @@ def _flat_parameters(net) -> torch.Tensor:
 @torch.no_grad()
 def _fast_network_phase(net, current, replay, previous, epochs, optimizer_args, weights, on_epoch,
                         train, anchor):
-    """Static part or whole network, one compiled call per step (:mod:`driftlib.network_kernel`).
+    """Static part or whole network, one compiled call per epoch (:func:`driftlib.network_kernel.network_epoch`).
 
     The step is the plain loop's: the current batch and its replay batch
     (each its own sequence from a zero state) through the LSTM, the linear
@@ -334,7 +411,7 @@ def _fast_network_phase(net, current, replay, previous, epochs, optimizer_args, 
     that on a task's first step they equal the network's exactly, as in the
     plain loop (an L1 term's gradient at zero is zero).
     """
-    from .network_kernel import network_forward, network_step, parameter_sizes
+    from .network_kernel import dynamic_offset, is_tied, network_epoch, network_forward, parameter_sizes
 
     sizes = parameter_sizes(net)
     n_static = int(sum(p.numel() for p in net.static.parameters()))
@@ -345,40 +422,53 @@ def _fast_network_phase(net, current, replay, previous, epochs, optimizer_args, 
     grad = torch.zeros_like(flat)
     adam = FlatAdam.over(flat[:n_train], grad[:n_train], **optimizer_args)
     flat_np, grad_np = flat.numpy(), grad.numpy()
+    # Tied hidden units (the authors' all-ones dynamic part): the step computes one unit
+    # (network_kernel._dynamic_loss_gradient). Trained, they stay tied only if the anchor's
+    # importances and anchors are tied too.
+    features, width = int(dims[2]), int(dims[3])
+    offset = dynamic_offset(sizes)
+    tied = is_tied(flat_np, offset, features, width)
     previous_np = _flat_parameters(previous).numpy() if previous is not None else None
     lwf = float(weights.lwf) if previous is not None else 0.0
     if anchor is not None:
         importance = torch.cat([f.reshape(-1) for f in anchor.importance])[:n_train]
-        anchored = torch.cat([a.reshape(-1) for a in anchor.anchor])[:n_train]
-        anchor_scale = anchor.weight * importance
+        anchored = torch.cat([a.reshape(-1) for a in anchor.anchor])[:n_train].numpy()
+        anchor_scale = (anchor.weight * importance).numpy()
+        if train != "static":
+            tied = tied and is_tied(anchor_scale, offset, features, width) and is_tied(anchored, offset, features,
+                                                                                      width)
+    if tied and train != "static":
+        tied = adam.tie(offset, features, width)
     n_cur = len(current)
     n_rep = len(replay) if replay is not None else 0
-    pairs = {}
-    for epoch, steps in _schedule(epochs, n_cur, n_rep):
-        total = 0.0
-        for key in steps:
-            i = key[0]
-            if key not in pairs:
-                xs, ys = [current.x[i]], [current.y[i]]
-                scales = [2.0 * weights.current / len(current.x[i])]
-                if n_rep:
-                    xs.append(replay.x[key[1]]), ys.append(replay.y[key[1]])
-                    scales.append(2.0 * weights.replay / len(replay.x[key[1]]))
-                pairs[key] = seq = _Sequences(xs, ys, scales, lstm.hidden_size)
-                if previous_np is not None:
-                    out = network_forward(seq.x, seq.lengths, seq.rows, previous_np, sizes, dims, *seq.buffers())[3]
-                    seq.previous_out[:] = out[:seq.n_current]
-            seq = pairs[key]
-            total += network_step(seq.x, seq.lengths, seq.rows, seq.y, seq.grad_scale, seq.n_current,
-                                  seq.previous_out, lwf, flat_np, grad_np, sizes, dims, train != "static",
-                                  *seq.buffers(), seq.dh, seq.dgates)
-            if anchor is not None:
-                offset = adam.param - anchored
-                adam.grad.addcmul_(anchor_scale, offset)
-                total += 0.5 * float(torch.dot(anchor_scale * offset, offset))
-            adam.step()
+    pairs, ids = _schedule(epochs, n_cur, n_rep)
+    steps = max(len(x) for x in current.x + (replay.x if n_rep else []))
+    sequences = []
+    for p, (i, k) in enumerate(pairs):
+        xs, ys = [current.x[i]], [current.y[i]]
+        scales = [2.0 * weights.current / len(current.x[i])]
+        if n_rep:
+            xs.append(replay.x[k]), ys.append(replay.y[k])
+            scales.append(2.0 * weights.replay / len(replay.x[k]))
+        sequences.append(_Sequences(xs, ys, scales, lstm.hidden_size, steps=steps, buffers=p == 0))
+    packed = _Pairs(sequences)
+    buffers = sequences[0]  # the LSTM's buffers serve every pair
+    if previous_np is not None:  # the previous model's outputs on the current rows, once per pair
+        for p, seq in enumerate(sequences):
+            out = network_forward(seq.x, seq.lengths, seq.rows, previous_np, sizes, dims, *buffers.buffers())[3]
+            packed.previous_out[p, :seq.n_current] = out[:seq.n_current]
+    no_anchor = np.zeros(0, np.float32)
+    for epoch in range(epochs):
+        total = network_epoch(ids[epoch], packed.x, packed.lengths, packed.rows, packed.n_rows, packed.y,
+                              packed.grad_scale, packed.n_current, packed.previous_out, lwf, flat_np, grad_np,
+                              sizes, dims, train != "static", tied, *buffers.buffers(), buffers.dh,
+                              buffers.dgates, n_train,
+                              anchor_scale if anchor is not None else no_anchor,
+                              anchored if anchor is not None else no_anchor, *_adam_args(adam))
+        adam.step_count += n_cur
         if on_epoch:
             on_epoch(epoch, total / n_cur)
+    adam.untie()
     torch.nn.utils.vector_to_parameters(flat, net.parameters())
     return adam
 

@@ -21,6 +21,7 @@ def test_bench_json_times_each_method_against_the_plain_loop(small_study):
     assert out["full_grid_s"] > 0 and 50 < out["peak_rss_mb"] < 4096 and out["live_inference_khz"] > 1
     assert set(out["whole_network_step_ms"]) == {"lstm_forward_backward", "mlp_forward_backward", "adam_step",
                                                  "step", "step_with_replay", "compiled_step",
-                                                 "compiled_step_with_replay"}
+                                                 "compiled_step_with_replay", "compiled_step_untied",
+                                                 "compiled_step_untied_with_replay"}
     assert out["kernel_load_s"] > 0
     assert "grid 6/6 runs" in result.stderr

@@ -75,20 +75,35 @@ def test_fast_engine_equals_plain_loop_for_the_baseline(tasks):
                                rtol=1e-4)
 
 
+def _tie_units(net, generator):
+    """Give every hidden unit of the dynamic part the same (random) weights, as the all-ones start does."""
+    dyn = net.dynamic
+    with torch.no_grad():
+        dyn.hidden.weight.copy_(0.2 * torch.randn(1, dyn.hidden.in_features, generator=generator))
+        dyn.hidden.bias.fill_(0.05)
+        dyn.out.weight.fill_(0.01)
+
+
+@pytest.mark.parametrize("tied", [False, True])
 @pytest.mark.parametrize("train", ["static", "all"])
-def test_compiled_step_gradient_equals_autograd(train):
+def test_compiled_step_gradient_equals_autograd(train, tied):
     """One step of the compiled whole-network engine: loss and gradient as autograd gives them.
 
     A current batch of 64 samples, a replay batch of 16 (sequences of
     different lengths), an LwF term against another network, several input
-    channels: everything a step of any method can hold.
+    channels: everything a step of any method can hold. ``tied``: every
+    hidden unit of the dynamic part has the same weights, so the kernel
+    computes one and writes only unit 0's gradient slots.
     """
     from driftlib.network import DriftNet
-    from driftlib.network_kernel import network_forward, network_step, parameter_sizes
+    from driftlib.network_kernel import (dynamic_offset, network_forward, network_step, parameter_sizes,
+                                         tied_segments, untie)
     from driftlib.training import _flat_parameters, _Sequences
 
     generator = torch.Generator().manual_seed(0)
     net, previous = DriftNet.create(1, input_channels=2), DriftNet.create(2, input_channels=2)
+    if tied:
+        _tie_units(net, generator)
     x, x_replay = torch.randn(64, 2, generator=generator), torch.randn(16, 2, generator=generator)
     y, y_replay = 10 * torch.randn(64, 1, generator=generator), 10 * torch.randn(16, 1, generator=generator)
     weights = (1.0, 2.0, 0.95)
@@ -103,10 +118,19 @@ def test_compiled_step_gradient_equals_autograd(train):
     flat = _flat_parameters(net).numpy()
     grad = np.full_like(flat, np.nan)
     value = network_step(seq.x, seq.lengths, seq.rows, seq.y, seq.grad_scale, 64, seq.previous_out, weights[2],
-                         flat, grad, sizes, dims, train == "all", *seq.buffers(), seq.dh, seq.dgates)
+                         flat, grad, sizes, dims, train == "all", tied, *seq.buffers(), seq.dh, seq.dgates)
     assert value == pytest.approx(loss.item(), rel=1e-5)
     expected = torch.cat([p.grad.reshape(-1) for p in net.parameters()]).numpy()
     n_static = sum(p.numel() for p in net.static.parameters())
+    if tied and train == "all":
+        # Only unit 0's slots were written; every unit's gradient is unit 0's.
+        offset = dynamic_offset(sizes)
+        written = np.zeros(len(grad), bool)
+        for start, end, _ in tied_segments(offset, 64, 256):
+            written[start:end] = True
+        assert np.isnan(grad[~written]).all() and not np.isnan(grad[written]).any()
+        untie(grad, offset, 64, 256)
+        assert (0.1 < (expected[n_static:] != 0).mean()) and np.abs(expected[n_static:]).max() > 1e-3
     trained = slice(None) if train == "all" else slice(0, n_static)
     np.testing.assert_allclose(grad[trained], expected[trained], rtol=1e-4, atol=1e-5 * np.abs(expected).max())
     if train == "static":  # the dynamic part's slots are not touched

@@ -315,6 +315,17 @@ def untie(vector, offset: int, features: int, width: int) -> None:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _adam_entries(param, grad, m, v, step_size, correction, keep_m, keep_v, b2, decay, eps32):
+    # Contiguous 1-D slices, so that LLVM vectorises the loop (indexing the whole
+    # vectors through segment bounds made the update four times slower).
+    for k in range(param.shape[0]):
+        g = grad[k] + decay * param[k]
+        m[k] += (g - m[k]) * keep_m
+        v[k] = v[k] * b2 + keep_v * g * g
+        param[k] -= step_size * (m[k] / (np.sqrt(v[k]) / correction + eps32))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def adam_update(param, grad, m, v, step, lr, beta1, beta2, eps, weight_decay, segments):
     """One step of ``torch.optim.Adam`` (L2 weight decay, no amsgrad) over flat vectors, in place.
 
@@ -328,11 +339,9 @@ def adam_update(param, grad, m, v, step, lr, beta1, beta2, eps, weight_decay, se
     keep_m, keep_v = np.float32(1.0 - beta1), np.float32(1.0 - beta2)
     b2, decay, eps32 = np.float32(beta2), np.float32(weight_decay), np.float32(eps)
     for s in range(segments.shape[0]):
-        for k in range(segments[s, 0], segments[s, 1]):
-            g = grad[k] + decay * param[k]
-            m[k] += (g - m[k]) * keep_m
-            v[k] = v[k] * b2 + keep_v * g * g
-            param[k] -= step_size * (m[k] / (np.sqrt(v[k]) / correction + eps32))
+        a, b = segments[s, 0], segments[s, 1]
+        _adam_entries(param[a:b], grad[a:b], m[a:b], v[a:b], step_size, correction, keep_m, keep_v, b2, decay,
+                      eps32)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -125,27 +125,53 @@ def _output_gradient(out, y, grad_scale, n_current, previous_out, lwf):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, train_dynamic):
-    """Back through Linear(256, 1) and the ReLU: the gradient at the hidden layer's input.
+def _dynamic_backward(dout, feats, hid, w1, w2, g_w1, g_b1, g_w2, g_b2, train_dynamic, need_dfeats):
+    """Back through Linear(256, 1), the ReLU and Linear(64, 256): d(loss)/d(feats), or (0, 0) without ``need_dfeats``.
 
-    With ``train_dynamic`` also the dynamic part's weight gradients.
+    With ``train_dynamic`` also the dynamic part's weight gradients. A unit
+    whose ReLU is off on every row of the step passes no gradient (its row
+    of ``g_w1`` is zero, its column adds nothing to d(feats)), so the two
+    backward products run over the live units only: in a trained network
+    about 60 % of the 256 are off over a whole 128-sample batch. The sums
+    over units then skip exact zeros, which changes only the order of
+    float32 rounding.
     """
     n_rows, width = hid.shape
-    dhid = np.empty((n_rows, width), np.float32)
+    features = feats.shape[1]
+    live = np.zeros(width, np.bool_)
+    for r in range(n_rows):
+        for j in range(width):
+            if hid[r, j] > 0:
+                live[j] = True
+    units = np.flatnonzero(live)
+    n_live = units.shape[0]
+    dhid = np.empty((n_rows, n_live), np.float32)
     if train_dynamic:
         g_b1[:] = np.float32(0.0)
     # (numba's np.sum(axis=0) is ~6x slower than summing in the loop that makes the rows)
     for r in range(n_rows):
-        for j in range(width):
+        for q in range(n_live):
+            j = units[q]
             d = dout[r] * w2[j] if hid[r, j] > 0 else np.float32(0.0)
-            dhid[r, j] = d
+            dhid[r, q] = d
             if train_dynamic:
                 g_b1[j] += d
     if train_dynamic:
         g_w2[:] = np.dot(hid.T, dout)
         g_b2[0] = np.sum(dout)
-        g_w1[:, :] = np.dot(dhid.T, feats)
-    return dhid
+        g_w1[:, :] = np.float32(0.0)
+        if n_live:
+            live_grad = np.dot(dhid.T, feats)
+            for q in range(n_live):
+                g_w1[units[q]] = live_grad[q]
+    if not need_dfeats:
+        return np.empty((0, 0), np.float32)
+    if n_live == 0:
+        return np.zeros((n_rows, features), np.float32)
+    w_live = np.empty((n_live, features), np.float32)
+    for q in range(n_live):
+        w_live[q] = w1[units[q]]
+    return np.dot(dhid, w_live)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -172,10 +198,7 @@ def _dynamic_loss_gradient(feats, y, grad_scale, n_current, previous_out, lwf, w
         _add_bias_relu(hid, b1)
         out = np.dot(hid, w2) + b2[0]
         dout, loss = _output_gradient(out, y, grad_scale, n_current, previous_out, lwf)
-        dhid = _dynamic_backward(dout, feats, hid, w2, g_w1, g_b1, g_w2, g_b2, train_dynamic)
-        if need_dfeats:
-            return loss, np.dot(dhid, w1)
-        return loss, np.empty((0, 0), np.float32)
+        return loss, _dynamic_backward(dout, feats, hid, w1, w2, g_w1, g_b1, g_w2, g_b2, train_dynamic, need_dfeats)
     count = np.float32(width)
     unit = np.empty(n_rows, np.float32)
     out = np.empty(n_rows, np.float32)

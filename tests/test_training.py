@@ -84,16 +84,17 @@ def _tie_units(net, generator):
         dyn.out.weight.fill_(0.01)
 
 
-@pytest.mark.parametrize("tied", [False, True])
+@pytest.mark.parametrize("units", ["ordinary", "half_off", "tied"])
 @pytest.mark.parametrize("train", ["static", "all"])
-def test_compiled_step_gradient_equals_autograd(train, tied):
+def test_compiled_step_gradient_equals_autograd(train, units):
     """One step of the compiled whole-network engine: loss and gradient as autograd gives them.
 
     A current batch of 64 samples, a replay batch of 16 (sequences of
     different lengths), an LwF term against another network, several input
-    channels: everything a step of any method can hold. ``tied``: every
-    hidden unit of the dynamic part has the same weights, so the kernel
-    computes one and writes only unit 0's gradient slots.
+    channels: everything a step of any method can hold. ``half_off``: half
+    the dynamic part's hidden units are off on every row (the backward
+    products skip them). ``tied``: every hidden unit has the same weights, so
+    the kernel computes one and writes only unit 0's gradient slots.
     """
     from driftlib.network import DriftNet
     from driftlib.network_kernel import (dynamic_offset, network_forward, network_step, parameter_sizes,
@@ -102,8 +103,12 @@ def test_compiled_step_gradient_equals_autograd(train, tied):
 
     generator = torch.Generator().manual_seed(0)
     net, previous = DriftNet.create(1, input_channels=2), DriftNet.create(2, input_channels=2)
+    tied = units == "tied"
     if tied:
         _tie_units(net, generator)
+    elif units == "half_off":
+        with torch.no_grad():
+            net.dynamic.hidden.bias[::2] = -100.0
     x, x_replay = torch.randn(64, 2, generator=generator), torch.randn(16, 2, generator=generator)
     y, y_replay = 10 * torch.randn(64, 1, generator=generator), 10 * torch.randn(16, 1, generator=generator)
     weights = (1.0, 2.0, 0.95)

@@ -5,7 +5,14 @@ is about fifty small tensor operations; on a 2x128-sample step PyTorch
 spends more time dispatching them than computing. Here the step is one
 numba call: the LSTM (:mod:`driftlib.lstm_kernel`), the linear layer, the
 dynamic part, the weighted MSE and LwF terms, and the backward pass, with
-the three large matrix products done by BLAS (``np.dot``).
+the three large matrix products done by BLAS (``np.dot``). An epoch's steps,
+with EWC's anchor and Adam's update, run in one call too
+(:func:`network_epoch`, :func:`dynamic_epoch`).
+
+Two shortcuts keep the arithmetic: with tied hidden units (the authors'
+all-ones dynamic part, whose units stay equal) one unit is computed and
+counted 256 times; otherwise the backward products skip the units that are
+off on every row of the step (:func:`_dynamic_backward`).
 
 Parameters live in one flat float32 vector in ``DriftNet.named_parameters()``
 order (LSTM ``weight_ih, weight_hh, bias_ih, bias_hh``, linear ``weight,

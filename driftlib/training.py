@@ -22,7 +22,8 @@ dynamic part or both. :func:`run_phase` runs a phase with either engine:
              the LSTM's recurrence forward and backward in numba, the
              large products in BLAS). When the dynamic part's hidden units
              are tied (equal weights, as from the authors' all-ones start:
-             they then stay equal), a step computes one unit instead of 256. The update is the same as
+             they then stay equal), a step computes one unit instead of
+             256. The update is the same as
              ``torch.optim.Adam(weight_decay=...)``; a step's loss and
              gradient equal autograd's, and short runs agree with the plain
              loop to float32 rounding (tests/test_training.py). Over the

@@ -19,7 +19,11 @@ SHORT = TrainingConfig(base_epochs=4, baseline_epochs=10, adapt_epochs=10, stati
 # much for a comparison to mean anything, so it is compared on two tasks
 # (0.004 deg). Its step is also checked exactly
 # (test_compiled_step_gradient_equals_autograd).
-TASKS_COMPARED = {"tl": 3, "rr_no_adaptive": 2, "cl": 3, "joint": 3, "finetune": 3, "ewc": 3}
+# driftlib's experts start from the naive model (untied units: the live-unit
+# path), its warm-start ablation from the base model (tied), and its
+# dynamic-only ablation trains the dynamic part of untied experts.
+TASKS_COMPARED = {"tl": 3, "rr_no_adaptive": 2, "cl": 3, "joint": 3, "finetune": 3, "ewc": 3,
+                  "driftlib": 3, "driftlib_no_warm_start": 3, "driftlib_dynamic_only": 3}
 
 
 @pytest.fixture(scope="module")
@@ -40,8 +44,12 @@ def _gaps(a, b) -> dict:
 ROUNDING_GAPS = {"rmse_deg": 1e-3, "prediction_deg": 0.02, "loss_relative": 1e-4}
 
 
-@pytest.mark.parametrize("variant", ["paper", "authors"])
-@pytest.mark.parametrize("method", sorted(TASKS_COMPARED))
+# TrainingConfig.variant changes only the paper's methods (their adaptive phase).
+VARIANT_METHODS = {"tl", "rr_no_adaptive", "cl"}
+
+
+@pytest.mark.parametrize("method, variant", [(m, v) for m in sorted(TASKS_COMPARED)
+                                             for v in (["paper", "authors"] if m in VARIANT_METHODS else ["paper"])])
 def test_fast_engine_equals_plain_loop(tasks, method, variant):
     """The fast engine is as close to the plain loop as rounding moves the plain loop itself.
 

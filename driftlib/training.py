@@ -167,6 +167,7 @@ class FlatAdam:
         if state is not None:  # continue a torch Adam's moments (the authors' variant)
             self.m, self.v, self.step_count = state
         self.segments = all_segments(self.param.numel())
+        self._tie = None  # (offset, features, width) while only unit 0 is updated
 
     @classmethod
     def over(cls, param: torch.Tensor, grad: torch.Tensor, **kwargs) -> "FlatAdam":
@@ -195,7 +196,7 @@ class FlatAdam:
         """After a tied phase: every hidden unit's parameters and moments set to unit 0's."""
         from .network_kernel import all_segments, untie
 
-        if getattr(self, "_tie", None) is None:
+        if self._tie is None:
             return
         for t in (self.param, self.m, self.v):
             untie(t.numpy(), *self._tie)

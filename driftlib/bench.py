@@ -35,7 +35,7 @@ from .benchmark import GridConfig, configure_torch, run_grid
 from .hysteresis import ensure_base
 from .live import inference_benchmark
 from .methods import get_method, resolve
-from .methods.base import ContinualMethod
+from .methods.base import InputCorrection
 from .network import DriftNet
 from .reproduce import peak_rss_mb
 from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, train_base
@@ -164,6 +164,7 @@ def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
     out["whole_network_step_ms"] = step_breakdown_ms(base)
     _say(f"whole-network step (ms): {out['whole_network_step_ms']}")
     shared = SharedModels(tasks, config, TrialSeeds(seed, 0), base=base)
+    plain_shared = {}  # first labelled task -> the plain loop's shared models (its naive model, once)
     for name in names:
         method = get_method(name)
         result = method.run(tasks, config, shared, lambda message: None)
@@ -171,11 +172,13 @@ def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
         row = {"adaptive_task_mean_s": round(sum(seconds) / len(seconds), 3) if seconds else None,
                "adaptive_task_max_s": round(max(seconds), 3) if seconds else None,
                "adaptive_tasks": len(seconds)}
-        if compare_plain and isinstance(method, ContinualMethod) and seconds:
+        # Every method that trains a network on a new session's labels (not an input correction).
+        if compare_plain and not isinstance(method, InputCorrection) and any(result.labelled[1:]):
             first = next(t for t in range(1, len(tasks)) if result.labelled[t])
             plain = replace(config, engine="plain")
-            plain_shared = SharedModels([tasks[0], tasks[first]], plain, TrialSeeds(seed, 0), base=base)
-            again = method.run([tasks[0], tasks[first]], plain, plain_shared, lambda message: None)
+            if first not in plain_shared:
+                plain_shared[first] = SharedModels([tasks[0], tasks[first]], plain, TrialSeeds(seed, 0), base=base)
+            again = method.run([tasks[0], tasks[first]], plain, plain_shared[first], lambda message: None)
             fast_s = result.train_seconds[first]
             row["plain_adaptive_task_s"] = round(again.train_seconds[1], 3)
             row["plain_over_fast"] = round(again.train_seconds[1] / fast_s, 2) if fast_s else None

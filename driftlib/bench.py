@@ -9,8 +9,9 @@ and one thread per process:
 - ``methods``: for every method (all registered ones by default), one trial
   over the tasks from the same base model; ``adaptive_task_mean_s`` and
   ``adaptive_task_max_s`` over the tasks it trained on (an input
-  correction: over the recordings it corrected). With ``--compare-plain``
-  the method's first adaptive task again with the plain PyTorch loop
+  correction: over the recordings it corrected). With ``--compare-plain``,
+  for every method that trains a network on a new session's labels, its
+  first adaptive task again with the plain PyTorch loop
   (``engine="plain"``, the reference the fast engine must equal) in the
   same run, and the ratio ``plain_over_fast``;
 - ``full_grid_s``: the grid of those methods, ``trials`` trials on

@@ -7,7 +7,8 @@ import pandas as pd
 import pytest
 
 from driftlib.emulator import join_recordings, serve_recording
-from driftlib.live import LiveConfig, StreamGate, StreamingEstimator, StreamRouter, replay_stream, run_live
+from driftlib.live import (LiveConfig, StreamGate, StreamingEstimator, StreamRouter, recording_rows, replay_stream,
+                           run_live, session_report, stream_restarts)
 from driftlib.saved_model import fit_model, load_model
 from driftlib.strategies import TrainingConfig
 from driftlib.study import load_study
@@ -47,8 +48,11 @@ def test_live_estimates_match_the_offline_prediction_of_the_same_recording(small
     assert len(out) == summary["samples"] >= len(recording) - 16
     offline = model.predict(out.voltage_v.to_numpy())  # the stream as received, one sequence
     np.testing.assert_allclose(out.angle_deg_estimate, offline, atol=1e-3 + 1e-5 * np.abs(offline).max())
-    # The voltage the board sent is the recording's, to one ADC count.
-    assert np.max(np.abs(out.voltage_v - recording.voltage_v.to_numpy()[: len(out)])) <= 3.3 / 4096
+    # Each row is the recording's sample the board numbered it as, to one ADC count; after the
+    # first row received, no frame is missed.
+    rows = recording_rows(out)
+    assert np.all(np.diff(rows) == 1)
+    assert np.max(np.abs(out.voltage_v - recording.voltage_v.to_numpy()[rows])) <= 3.3 / 4096
 
 
 def test_a_restart_is_reported_and_the_model_adapts_without_stopping_the_stream(small_study, model_dir, tmp_path):
@@ -65,6 +69,53 @@ def test_a_restart_is_reported_and_the_model_adapts_without_stopping_the_stream(
     assert "adapted in" in events or "found the new session known" in events
     assert len(out) == summary["samples"]  # one row per sample, the adaptation did not stop the stream
     assert np.isfinite(out.angle_deg_camera.iloc[len(first):]).mean() > 0.9
+
+
+def test_the_session_report_matches_rows_to_the_truth_by_the_boards_counter(small_study, model_dir):
+    """Frames the host missed (before it opened the port, around a reboot) do not shift the truth."""
+    model = load_model(model_dir)
+    study = load_study(small_study)
+    recording, restarts_at = join_recordings([study.test[e] for e in study.tasks()[:2]])
+    first = restarts_at[0]
+    seq = np.concatenate([np.arange(1, first + 1), np.arange(1, len(recording) - first + 1)])
+    kept = np.ones(len(recording), bool)
+    kept[:12] = False                    # sent before the port was open
+    kept[first:first + 3] = False        # sent while the host re-synchronised after the reboot
+    kept[first + 40] = False             # one frame lost on the way
+    truth = recording.angle_deg.to_numpy()
+    # A perfect estimator: each row reads the true angle of the sample the board sent.
+    stream = pd.DataFrame({"board_sample": seq[kept], "voltage_v": recording.voltage_v.to_numpy()[kept],
+                           "angle_deg_estimate": truth[kept], "event": ""})
+    np.testing.assert_array_equal(recording_rows(stream, restarts_at), np.nonzero(kept)[0])
+    report = session_report(model, stream, truth, restarts_at)
+    edge = int(kept[:first].sum())
+    assert stream_restarts(stream) == [edge]
+    assert report.samples.tolist() == [edge, int(kept.sum()) - edge]
+    assert report.samples_missed.tolist() == [12, 4]
+    assert report.rmse_deg.tolist() == [0.0, 0.0]
+    by_position = np.sqrt(np.mean((truth[kept][:edge] - truth[:edge]) ** 2))
+    assert by_position > 1.0  # what comparing rows with the truth by position gave
+    with pytest.raises(ValueError, match="board restart"):
+        recording_rows(stream, restarts_at=[])
+    with pytest.raises(ValueError, match="no board_sample column"):
+        session_report(model, stream.drop(columns="board_sample"), truth, restarts_at)
+
+
+def test_a_host_that_opens_the_port_late_misses_frames_and_the_report_says_so(small_study, model_dir, tmp_path):
+    model = load_model(model_dir)
+    recording = load_study(small_study).test["2"]
+    with serve_recording(recording, 30.0, 4.0) as rig:
+        import time
+
+        time.sleep(0.9)  # the board streams from 0.5 s on; pyserial empties what came before it opened
+        # ~50 frames are gone by now: stop well before the recording's end (the clock starts at the first one read).
+        summary, out = run_live(model, rig.port, tmp_path / "late.csv", LiveConfig(seconds=(len(recording) - 150) / 30),
+                                progress=False)
+    report = session_report(model, out, recording.angle_deg.to_numpy())
+    assert out.board_sample.iloc[0] > 1 and report.samples_missed[0] == out.board_sample.iloc[0] - 1
+    rows = recording_rows(out)
+    right = np.sqrt(np.mean((out.angle_deg_estimate - recording.angle_deg.to_numpy()[rows]) ** 2))
+    assert report.rmse_deg[0] == pytest.approx(right)
 
 
 def test_stream_gate_stays_quiet_on_learnt_signals_and_alarms_on_a_moved_one(small_study):
@@ -127,7 +178,8 @@ def _live_and_replay(study, model, tmp_path, restarts: bool, **config):
     summary, out = _live(model, recording, tmp_path, restarts_at=restarts_at,
                          seconds=len(recording) / 30.0 - 0.5, **config)
     assert len(out) == summary["samples"]
-    offline, swaps = replay_stream(model, out.voltage_v.to_numpy(), LiveConfig(**config), restarts_at)
+    assert len(stream_restarts(out)) == len(restarts_at)
+    offline, swaps = replay_stream(model, out.voltage_v.to_numpy(), LiveConfig(**config), stream_restarts(out))
     np.testing.assert_allclose(out.angle_deg_estimate, offline, atol=1e-3 + 1e-5 * np.abs(offline).max())
     routed = out.index[out.event.fillna("").str.startswith("routed:")].tolist()
     assert routed == [i for i, _ in swaps]

@@ -30,5 +30,9 @@ Compensation for Soft Sensorized Finger Using Continual Learning"
 - :mod:`driftlib.saved_model` - a trained model on disk (``fit``), checked when loaded
 - :mod:`driftlib.live` - per-sample estimates and the drift gate on the board's stream (``live``)
 - :mod:`driftlib.reproduce` - runs the numbered notebooks headless
+- :mod:`driftlib.kernels` - the matrix library's CPU kernels, pinned (imported first, before numpy)
 """
+from .kernels import pin_blas_kernels as _pin_blas_kernels
+
+_pin_blas_kernels()
 __version__ = "0.1.0"

@@ -21,7 +21,10 @@ and one thread per process:
 - ``live_inference_khz``: live inference, one sample at a time with the
   LSTM's state carried on, as ``python -m driftlib live`` runs it;
 - ``peak_rss_mb``: the largest resident memory of this process and of any
-  process it started (the grid's workers).
+  process it started (the grid's workers);
+- ``blas_kernels``, ``cpu``: the matrix kernels OpenBLAS used and the CPU
+  (:mod:`driftlib.kernels`): timings, and the last bits of the numbers,
+  belong to them.
 """
 from __future__ import annotations
 
@@ -34,6 +37,7 @@ from pathlib import Path
 
 from .benchmark import GridConfig, configure_torch, run_grid
 from .hysteresis import ensure_base
+from .kernels import blas_kernels, cpu_name
 from .live import inference_benchmark
 from .methods import get_method, resolve
 from .methods.base import InputCorrection
@@ -191,7 +195,7 @@ def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
                  progress=_say)
         out["full_grid_s"] = round(time.perf_counter() - start, 1)
     out.update({"trials": trials, "workers": workers, "tasks": len(tasks), "smoke": smoke,
-                "peak_rss_mb": peak_rss_mb()})
+                "peak_rss_mb": peak_rss_mb(), "blas_kernels": blas_kernels(), "cpu": cpu_name()})
     return out
 
 

@@ -532,11 +532,14 @@ def run_live(model, port: str, out: str | Path, config: LiveConfig = LiveConfig(
     from .serial_reader import SerialConfig, SerialReader
 
     reader = SerialReader(SerialConfig(url=port, baudrate=baud))
-    session = LiveSession(model, reader, out, config, camera=camera,
-                          tracker=MarkerTracker() if camera is not None else None, progress=progress,
-                          overwrite=overwrite)
+    # The port opens before the session's set-up (loading, calibrating the gate: seconds for a
+    # routed model), so the board's first frames wait in the port's buffer; opened after it, a
+    # board already streaming would have lost them (the host empties the buffer when it opens).
     reader.open()
     try:
+        session = LiveSession(model, reader, out, config, camera=camera,
+                              tracker=MarkerTracker() if camera is not None else None, progress=progress,
+                              overwrite=overwrite)
         if set_rate:
             reader.write(b"R%d\n" % int(round(model.sample_rate_hz)))
         summary = session.run()

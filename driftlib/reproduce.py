@@ -75,7 +75,12 @@ def notebooks(folder: Path = NOTEBOOKS) -> list[Path]:
 
 def _write_summary(out: Path, status: str, done: list[tuple[str, float]], error: str = "",
                    peak_mb: float | None = None) -> None:
-    lines = ["# driftlib report", "", f"status: **{status}**", ""]
+    from .kernels import blas_kernels, cpu_name
+
+    lines = ["# driftlib report", "", f"status: **{status}**", "",
+             # Other kernels, other last bits, another draw of the chaotic trainings (driftlib.kernels).
+             f"matrix kernels: OpenBLAS {blas_kernels()} (OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', 'unset')}); "
+             f"CPU: {cpu_name()}", ""]
     if peak_mb is not None:
         lines += [f"total {sum(s for _, s in done):.0f} s; peak resident memory {peak_mb} MB", ""]
     if error:

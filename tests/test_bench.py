@@ -20,6 +20,7 @@ def test_bench_json_times_each_method_against_the_plain_loop(small_study):
     assert out["methods"]["baseline"]["adaptive_tasks"] == 0  # never trained again after the base
     assert "plain_adaptive_task_s" not in out["methods"]["rezero"]  # an input correction trains nothing
     assert out["full_grid_s"] > 0 and 50 < out["peak_rss_mb"] < 4096 and out["live_inference_khz"] > 1
+    assert out["blas_kernels"] and out["cpu"]
     assert set(out["whole_network_step_ms"]) == {"lstm_forward_backward", "mlp_forward_backward", "adam_step",
                                                  "step", "step_with_replay", "compiled_step",
                                                  "compiled_step_with_replay", "compiled_step_untied",

@@ -45,6 +45,7 @@ def test_smoke_reproduce_writes_the_report(small_study, tmp_path):
                          capture_output=True, text=True)
     summary = (out / "summary.md").read_text()
     assert "status: **complete**" in summary and "peak resident memory" in summary
+    assert "matrix kernels: OpenBLAS" in summary and "CPU: " in summary  # which kernels drew these numbers
     # The grids' progress inside the notebooks reaches the terminal, one line per method run.
     grid_lines = [line for line in run.stderr.splitlines() if line.startswith("grid ")]
     assert len(grid_lines) >= 2 * len(method_names()) and "min left" in grid_lines[-1]

@@ -1,6 +1,7 @@
 """Live use: per-sample estimates on the stream equal the offline prediction; gate, restarts, adaptation."""
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pandas as pd
@@ -105,11 +106,10 @@ def test_a_host_that_opens_the_port_late_misses_frames_and_the_report_says_so(sm
     model = load_model(model_dir)
     recording = load_study(small_study).test["2"]
     with serve_recording(recording, 30.0, 4.0) as rig:
-        import time
-
         time.sleep(0.9)  # the board streams from 0.5 s on; pyserial empties what came before it opened
-        # ~50 frames are gone by now: stop well before the recording's end (the clock starts at the first one read).
-        summary, out = run_live(model, rig.port, tmp_path / "late.csv", LiveConfig(seconds=(len(recording) - 150) / 30),
+        # ~50 frames are gone by now: stop well before the recording's end (the clock starts at the
+        # first frame read), so that a slow open still leaves enough of the stream.
+        summary, out = run_live(model, rig.port, tmp_path / "late.csv", LiveConfig(seconds=(len(recording) - 250) / 30),
                                 progress=False)
     report = session_report(model, out, recording.angle_deg.to_numpy())
     assert out.board_sample.iloc[0] > 1 and report.samples_missed[0] == out.board_sample.iloc[0] - 1

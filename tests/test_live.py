@@ -8,8 +8,8 @@ import pandas as pd
 import pytest
 
 from driftlib.emulator import join_recordings, serve_recording
-from driftlib.live import (LiveConfig, StreamGate, StreamingEstimator, StreamRouter, recording_rows, replay_stream,
-                           run_live, session_report, stream_restarts)
+from driftlib.live import (LiveConfig, LiveSession, StreamGate, StreamingEstimator, StreamRouter, recording_rows,
+                           replay_stream, run_live, session_report, stream_restarts)
 from driftlib.saved_model import fit_model, load_model
 from driftlib.strategies import TrainingConfig
 from driftlib.study import load_study
@@ -116,6 +116,23 @@ def test_a_host_that_opens_the_port_late_misses_frames_and_the_report_says_so(sm
     rows = recording_rows(out)
     right = np.sqrt(np.mean((out.angle_deg_estimate - recording.angle_deg.to_numpy()[rows]) ** 2))
     assert report.rmse_deg[0] == pytest.approx(right)
+
+
+def test_the_port_opens_before_the_sessions_set_up_so_no_frame_is_lost(small_study, model_dir, tmp_path,
+                                                                       monkeypatch):
+    calibrate = LiveSession._calibrate_gate
+
+    def slow_calibrate(self):  # a routed model's gate calibration takes seconds
+        time.sleep(1.0)
+        calibrate(self)
+
+    monkeypatch.setattr(LiveSession, "_calibrate_gate", slow_calibrate)
+    model = load_model(model_dir)
+    recording = load_study(small_study).test["2"]
+    with serve_recording(recording, 30.0, 4.0) as rig:  # streams from 0.5 s on, 120 frames a second
+        _, out = run_live(model, rig.port, tmp_path / "slow.csv", LiveConfig(seconds=(len(recording) - 250) / 30),
+                          progress=False)
+    assert out.board_sample.iloc[0] == 1 and np.all(np.diff(out.board_sample) == 1)
 
 
 def test_stream_gate_stays_quiet_on_learnt_signals_and_alarms_on_a_moved_one(small_study):

@@ -81,8 +81,9 @@ def pin_blas_kernels() -> str | None:
     if "numpy" in sys.modules:  # too late for this process; its children still get it
         import warnings
 
-        if blas_kernels() != PINNED_CORETYPE:
-            warnings.warn(f"numpy was imported before driftlib, so OpenBLAS uses its {blas_kernels()} kernels "
+        in_use = blas_kernels()
+        if in_use != PINNED_CORETYPE:
+            warnings.warn(f"numpy was imported before driftlib, so OpenBLAS uses its {in_use} kernels "
                           f"here, not {PINNED_CORETYPE}: numbers may differ from other machines' in the last "
                           f"bits (import driftlib first, or set OPENBLAS_CORETYPE={PINNED_CORETYPE})",
                           stacklevel=3)

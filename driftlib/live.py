@@ -584,10 +584,11 @@ def recording_rows(stream, restarts_at=(), n_recording: int | None = None) -> np
     [2, 3, 4, 5, 6]
     """
     seq = _board_samples(stream)
-    segment = np.concatenate([[0], np.cumsum(np.diff(seq) < 0)]) if len(seq) else np.zeros(0, np.int64)
+    reboots = stream_restarts(stream)
+    segment = np.searchsorted(reboots, np.arange(len(seq)), side="right")  # reboots seen before each row
     starts = np.array([0, *sorted(int(i) for i in restarts_at)], np.int64)
-    if len(seq) and segment[-1] >= len(starts):
-        raise ValueError(f"the stream shows {segment[-1]} board restart(s) but the recording has "
+    if len(reboots) >= len(starts):
+        raise ValueError(f"the stream shows {len(reboots)} board restart(s) but the recording has "
                          f"{len(starts) - 1} (restarts_at={list(restarts_at)})")
     rows = starts[segment] + seq - 1
     if n_recording is not None and len(rows) and (rows.min() < 0 or rows.max() >= n_recording):

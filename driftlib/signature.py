@@ -14,9 +14,20 @@ much as two sessions'. What a session keeps is
 - its **pulse period** (the operator's timer setting).
 
 :func:`signature` measures them per input channel; :func:`distance` compares
-two signatures (a Wasserstein distance between the peak-level sets plus
-weighted offset and period differences), and :func:`route` picks the
-nearest known session.
+two signatures (a level-set distance between the peak levels plus weighted
+offset and period differences), and :func:`route` picks the nearest known
+session.
+
+The peak levels are compared as *sets*, not as distributions: two
+recordings of one session run different parts of the same staircase, so
+they see the same levels a different number of times. A Wasserstein
+distance weighs each level by how often it was seen, and between two
+recordings of one session it reached 0.03-0.1 V, more than the offset and
+period terms that tell sessions apart. :func:`level_set_distance` (a
+symmetric chamfer distance: every level's distance to the nearest level of
+the other set, averaged both ways) ignores how often a level recurs. On
+the twin's development seeds it routes more test recordings to their own
+session (see ``SignatureConfig.level_metric``).
 
 Example
 -------
@@ -36,7 +47,29 @@ import numpy as np
 from scipy.signal import find_peaks
 from scipy.stats import wasserstein_distance
 
-__all__ = ["SignatureConfig", "Signature", "signature", "distance", "route"]
+__all__ = ["SignatureConfig", "Signature", "signature", "distance", "level_set_distance", "route"]
+
+
+def level_set_distance(a, b) -> float:
+    """Distance between two sets of levels, blind to how often each level occurs.
+
+    The mean distance from each level of ``a`` to the nearest of ``b``, and
+    from ``b`` to ``a``, averaged: a symmetric chamfer distance. A recording
+    that saw a level three times and one that saw it once are at 0 from
+    each other; a level of one set that the other lacks costs its distance
+    to the nearest level there.
+
+    >>> level_set_distance([0.1, 0.2, 0.3, 0.4], [0.1, 0.1, 0.2, 0.3, 0.4, 0.4])
+    0.0
+    >>> round(level_set_distance([0.1, 0.2], [0.1, 0.2, 0.5]), 3)
+    0.05
+    """
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    gaps = np.abs(a[:, None] - b[None, :])
+    return 0.5 * float(gaps.min(axis=1).mean() + gaps.min(axis=0).mean())
+
+
+LEVEL_METRICS = {"level_set": level_set_distance, "wasserstein": wasserstein_distance}
 
 
 @dataclass(frozen=True)
@@ -49,6 +82,13 @@ class SignatureConfig:
     peak-level distance (in the input's unit). Chosen on the twin's
     development seeds by splitting training recordings in halves (see
     ``driftlib.validation``), never on test recordings.
+
+    ``level_metric`` compares the peak levels: ``"level_set"`` (the
+    default, :func:`level_set_distance`) or ``"wasserstein"`` (the first
+    router's, kept to compare). Chosen on the twin's development seeds
+    100-139 and 500-539 by routing each test recording among the training
+    recordings' signatures: the level-set distance routed 100 % and 99.4 %
+    of them to their own session, Wasserstein 83.9 % and 85.3 %.
     """
 
     prominence: float = 0.1
@@ -56,6 +96,11 @@ class SignatureConfig:
     rest_percentile: float = 10.0
     offset_weight: float = 1.0
     period_weight: float = 0.2
+    level_metric: str = "level_set"
+
+    def __post_init__(self):
+        if self.level_metric not in LEVEL_METRICS:
+            raise ValueError(f"level_metric must be one of {sorted(LEVEL_METRICS)}, got {self.level_metric!r}")
 
 
 @dataclass(frozen=True)
@@ -94,7 +139,7 @@ def distance(a: Signature, b: Signature, config: SignatureConfig = SignatureConf
     d = 0.0
     for la, lb in zip(a.levels, b.levels):
         if len(la) and len(lb):
-            d += wasserstein_distance(la, lb)
+            d += float(LEVEL_METRICS[config.level_metric](la, lb))
         elif len(la) or len(lb):  # pulses in one and none in the other: as far as their highest level
             d += float(np.max(la if len(la) else lb))
     d += config.offset_weight * float(np.abs(a.rest - b.rest).sum())

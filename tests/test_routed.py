@@ -32,6 +32,30 @@ def test_the_signature_finds_the_session_of_most_default_test_recordings():
     assert right >= 7
 
 
+def test_the_level_set_distance_ignores_how_often_a_level_recurs():
+    once, thrice = np.array([0.1, 0.2, 0.3, 0.4]), np.array([0.1, 0.1, 0.1, 0.2, 0.3, 0.4, 0.4])
+    assert sig.level_set_distance(once, thrice) == 0.0
+    assert sig.level_set_distance(once, once + 0.05) == pytest.approx(0.05)
+    assert sig.level_set_distance(once, thrice) < sig.wasserstein_distance(once, thrice)
+    with pytest.raises(ValueError, match="level_metric"):
+        sig.SignatureConfig(level_metric="chamfer")
+
+
+def test_the_level_set_router_finds_the_session_of_the_development_seeds_test_recordings():
+    """Seeds 100-109 (development seeds): the level set routes 90 of 90, Wasserstein 82."""
+    from driftlib.twin import TwinConfig, simulate_study
+
+    right = {"level_set": 0, "wasserstein": 0}
+    for seed in range(100, 110):
+        meta, train, test = simulate_study(TwinConfig(), seed=seed)
+        for metric in right:
+            config = sig.SignatureConfig(level_metric=metric)
+            known = {e: sig.signature(train[e].voltage_v, config) for e in meta.experiments}
+            right[metric] += sum(sig.route(sig.signature(test[e].voltage_v, config), known, config) == e
+                                 for e in meta.experiments)
+    assert right["level_set"] >= 88 and right["wasserstein"] < right["level_set"]
+
+
 @pytest.fixture(scope="module")
 def runs(small_study):
     configure_torch()

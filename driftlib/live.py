@@ -170,7 +170,9 @@ class StreamRouter:
 
     Every ``check_every_samples`` the last ``window_samples`` (at least
     ``min_samples``: two pulses or more) are routed
-    (:meth:`driftlib.saved_model.SavedModel.reader`); a session other than
+    (:meth:`driftlib.saved_model.SavedModel.reader`, as part of a recording:
+    the window's pulse levels must be among a session's, not all of them);
+    a session other than
     the current one must come up ``patience`` checks in a row before it
     takes over (one window's signature can be near two sessions), so one
     odd window does not swap experts. Until the first route the latest
@@ -214,7 +216,7 @@ class StreamRouter:
         self.samples += 1
         if len(self.window) < self.min_samples or self.samples % self.check_every:
             return False
-        net, offset, session = self.model.reader(np.array(self.window))
+        net, offset, session = self.model.reader(np.array(self.window), partial=True)
         if session == self.session:
             self.offset_v, self._candidate, self._count = float(offset[0]), None, 0
             return False

@@ -106,16 +106,17 @@ class SavedModel:
                 cache[k] = net
         return {k: cache[k] for k in saved}
 
-    def reader(self, voltage_v):
+    def reader(self, voltage_v, partial: bool = False):
         """``(network, input offset, session index or None)`` that reads ``voltage_v``.
 
         One network for most methods; for a routed method the expert of the
-        session nearest to the recording (or a stream's recent window), with
+        session nearest to the recording (or, ``partial=True``, to a stream's
+        recent window, which sees part of a session's pulse levels), with
         the offset its label-free mode subtracts from the input.
         """
         method = self._method()
         if hasattr(method, "reader_saved"):
-            return method.reader_saved(self, voltage_v)
+            return method.reader_saved(self, voltage_v, partial)
         return self.net, np.zeros(self.input_channels), None
 
     def predict(self, voltage_v) -> np.ndarray:

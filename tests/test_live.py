@@ -241,7 +241,7 @@ def test_the_router_waits_for_min_samples_and_starts_again_after_a_restart(route
     router = StreamRouter(model, window_samples=600, check_every_samples=30, patience=1, min_samples=300)
     calls = []
     model_reader = model.reader
-    monkeypatch.setattr(model, "reader", lambda window: calls.append(len(window)) or model_reader(window))
+    monkeypatch.setattr(model, "reader", lambda window, partial: calls.append(len(window)) or model_reader(window, partial))
     for v in voltage[:450]:
         router.update(v)
     assert calls and min(calls) >= 300  # nothing is routed on fewer than min_samples

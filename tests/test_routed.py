@@ -56,6 +56,29 @@ def test_the_level_set_router_finds_the_session_of_the_development_seeds_test_re
     assert right["level_set"] >= 88 and right["wasserstein"] < right["level_set"]
 
 
+def test_a_streams_window_is_routed_by_its_levels_being_the_sessions():
+    """Seeds 100-104: 600-sample windows of the test recordings, as the live router sees them.
+
+    Compared one way (the window's levels among the session's), 401 of 405
+    windows go to their own session; both ways (a window lacks most levels), 379.
+    """
+    from driftlib.twin import TwinConfig, simulate_study
+
+    config = sig.SignatureConfig()
+    right = {True: 0, False: 0}
+    for seed in range(100, 105):
+        meta, train, test = simulate_study(TwinConfig(), seed=seed)
+        known = {e: sig.signature(train[e].voltage_v, config) for e in meta.experiments}
+        for e in meta.experiments:
+            v = test[e].voltage_v.to_numpy()
+            for stop in range(600, len(v) + 1, 120):
+                window = sig.signature(v[stop - 600:stop], config)
+                for partial in right:
+                    right[partial] += sig.route(window, known, config, partial) == e
+    assert right[True] >= 395 and right[True] > right[False]
+    assert sig.level_subset_distance([0.2, 0.4], [0.1, 0.2, 0.3, 0.4]) == 0.0
+
+
 @pytest.fixture(scope="module")
 def runs(small_study):
     configure_torch()

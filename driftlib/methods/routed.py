@@ -182,16 +182,18 @@ class RoutedExperts(Method):
                             final=final, routes=routes)
 
     # A saved model (driftlib.saved_model) of this method: reading and learning -------------------------
-    def reader_saved(self, model, voltage_v):
+    def reader_saved(self, model, voltage_v, partial: bool = False):
         """``(network, input offset, session)`` that reads ``voltage_v`` (a recording, or a stream's window).
 
         The expert of the saved session whose signature is nearest (the
-        latest expert without routing); label-free, the offset moves the
-        window's rest level onto that session's.
+        latest expert without routing; ``partial``: ``voltage_v`` is a
+        stream's window, see :func:`driftlib.signature.distance`);
+        label-free, the offset moves the window's rest level onto that
+        session's.
         """
         experts = model.experts()
         if self.routing and self.experts:
-            k = self._route_saved(model, experts, voltage_v)
+            k = self._route_saved(model, experts, voltage_v, partial)
         else:
             k = max(experts)
         offset = np.zeros(model.input_channels)
@@ -201,10 +203,10 @@ class RoutedExperts(Method):
                                - rest_level(experts[k], model.sessions[k].train_voltage_v, q))
         return experts[k], offset, k
 
-    def _route_saved(self, model, experts, voltage_v) -> int:
+    def _route_saved(self, model, experts, voltage_v, partial: bool = False) -> int:
         """The saved session with an expert whose training recording's signature is nearest ``voltage_v``'s."""
         known = {k: signature(model.sessions[k].train_voltage_v, self.signature_config) for k in experts}
-        return route(signature(voltage_v, self.signature_config), known, self.signature_config)
+        return route(signature(voltage_v, self.signature_config), known, self.signature_config, partial)
 
     @property
     def can_learn_saved(self) -> bool:

@@ -112,7 +112,7 @@ class SignatureConfig:
     ``window_level_metric`` is used instead for part of a recording (a live
     stream's recent window, ``partial=True``): ``"level_subset"``
     (:func:`level_subset_distance`) asks only that the window's levels be
-    the known session's. On the same seeds (100-119 / 500-519), 600-sample
+    among the known session's. On the same seeds (100-119 / 500-519), 600-sample
     windows every 30 samples of the test recordings went to their own
     session 98.1 % / 97.0 % of the time with it, 90.0 % / 87.5 % with the
     level set and 64.4 % / 59.4 % with Wasserstein.

@@ -2,6 +2,7 @@
 import numpy as np
 import torch
 import pytest
+from scipy.stats import wasserstein_distance
 
 from driftlib import signature as sig
 from driftlib.benchmark import configure_torch
@@ -36,7 +37,7 @@ def test_the_level_set_distance_ignores_how_often_a_level_recurs():
     once, thrice = np.array([0.1, 0.2, 0.3, 0.4]), np.array([0.1, 0.1, 0.1, 0.2, 0.3, 0.4, 0.4])
     assert sig.level_set_distance(once, thrice) == 0.0
     assert sig.level_set_distance(once, once + 0.05) == pytest.approx(0.05)
-    assert sig.level_set_distance(once, thrice) < sig.wasserstein_distance(once, thrice)
+    assert sig.level_set_distance(once, thrice) < wasserstein_distance(once, thrice)
     with pytest.raises(ValueError, match="level_metric"):
         sig.SignatureConfig(level_metric="chamfer")
 

@@ -43,18 +43,18 @@ def test_the_level_set_distance_ignores_how_often_a_level_recurs():
 
 
 def test_the_level_set_router_finds_the_session_of_the_development_seeds_test_recordings():
-    """Seeds 100-109 (development seeds): the level set routes 90 of 90, Wasserstein 82."""
+    """Seeds 100-109 (development seeds): the default (level set) routes 90 of 90, Wasserstein 82."""
     from driftlib.twin import TwinConfig, simulate_study
 
-    right = {"level_set": 0, "wasserstein": 0}
+    configs = {"default": sig.SignatureConfig(), "wasserstein": sig.SignatureConfig(level_metric="wasserstein")}
+    right = dict.fromkeys(configs, 0)
     for seed in range(100, 110):
         meta, train, test = simulate_study(TwinConfig(), seed=seed)
-        for metric in right:
-            config = sig.SignatureConfig(level_metric=metric)
+        for name, config in configs.items():
             known = {e: sig.signature(train[e].voltage_v, config) for e in meta.experiments}
-            right[metric] += sum(sig.route(sig.signature(test[e].voltage_v, config), known, config) == e
-                                 for e in meta.experiments)
-    assert right["level_set"] >= 88 and right["wasserstein"] < right["level_set"]
+            right[name] += sum(sig.route(sig.signature(test[e].voltage_v, config), known, config) == e
+                               for e in meta.experiments)
+    assert right["default"] >= 88 and right["wasserstein"] < right["default"]
 
 
 def test_a_streams_window_is_routed_by_its_levels_being_the_sessions():

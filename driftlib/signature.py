@@ -51,25 +51,6 @@ __all__ = ["SignatureConfig", "Signature", "signature", "distance", "level_set_d
            "route"]
 
 
-def level_set_distance(a, b) -> float:
-    """Distance between two sets of levels, blind to how often each level occurs.
-
-    The mean distance from each level of ``a`` to the nearest of ``b``, and
-    from ``b`` to ``a``, averaged: a symmetric chamfer distance. A recording
-    that saw a level three times and one that saw it once are at 0 from
-    each other; a level of one set that the other lacks costs its distance
-    to the nearest level there.
-
-    >>> level_set_distance([0.1, 0.2, 0.3, 0.4], [0.1, 0.1, 0.2, 0.3, 0.4, 0.4])
-    0.0
-    >>> round(level_set_distance([0.1, 0.2], [0.1, 0.2, 0.5]), 3)
-    0.05
-    """
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    gaps = np.abs(a[:, None] - b[None, :])
-    return 0.5 * float(gaps.min(axis=1).mean() + gaps.min(axis=0).mean())
-
-
 def level_subset_distance(part, whole) -> float:
     """How far the levels of ``part`` lie from a set ``whole`` that should hold them all.
 
@@ -85,6 +66,23 @@ def level_subset_distance(part, whole) -> float:
     """
     part, whole = np.asarray(part, float), np.asarray(whole, float)
     return float(np.abs(part[:, None] - whole[None, :]).min(axis=1).mean())
+
+
+def level_set_distance(a, b) -> float:
+    """Distance between two sets of levels, blind to how often each level occurs.
+
+    The mean distance from each level of ``a`` to the nearest of ``b``, and
+    from ``b`` to ``a``, averaged: a symmetric chamfer distance. A recording
+    that saw a level three times and one that saw it once are at 0 from
+    each other; a level of one set that the other lacks costs its distance
+    to the nearest level there.
+
+    >>> level_set_distance([0.1, 0.2, 0.3, 0.4], [0.1, 0.1, 0.2, 0.3, 0.4, 0.4])
+    0.0
+    >>> round(level_set_distance([0.1, 0.2], [0.1, 0.2, 0.5]), 3)
+    0.05
+    """
+    return 0.5 * (level_subset_distance(a, b) + level_subset_distance(b, a))
 
 
 LEVEL_METRICS = {"level_set": level_set_distance, "level_subset": level_subset_distance,

@@ -42,14 +42,19 @@ def test_the_level_set_distance_ignores_how_often_a_level_recurs():
         sig.SignatureConfig(level_metric="chamfer")
 
 
-def test_the_level_set_router_finds_the_session_of_the_development_seeds_test_recordings():
-    """Seeds 100-109 (development seeds): the default (level set) routes 90 of 90, Wasserstein 82."""
+@pytest.fixture(scope="module")
+def development_studies():
+    """The twin's development seeds 100-109, as ``(meta, train, test)``."""
     from driftlib.twin import TwinConfig, simulate_study
 
+    return [simulate_study(TwinConfig(), seed=seed) for seed in range(100, 110)]
+
+
+def test_the_level_set_router_finds_the_session_of_the_development_seeds_test_recordings(development_studies):
+    """Seeds 100-109 (development seeds): the default (level set) routes 90 of 90, Wasserstein 82."""
     configs = {"default": sig.SignatureConfig(), "wasserstein": sig.SignatureConfig(level_metric="wasserstein")}
     right = dict.fromkeys(configs, 0)
-    for seed in range(100, 110):
-        meta, train, test = simulate_study(TwinConfig(), seed=seed)
+    for meta, train, test in development_studies:
         for name, config in configs.items():
             known = {e: sig.signature(train[e].voltage_v, config) for e in meta.experiments}
             right[name] += sum(sig.route(sig.signature(test[e].voltage_v, config), known, config) == e
@@ -57,18 +62,15 @@ def test_the_level_set_router_finds_the_session_of_the_development_seeds_test_re
     assert right["default"] >= 88 and right["wasserstein"] < right["default"]
 
 
-def test_a_streams_window_is_routed_by_its_levels_being_the_sessions():
+def test_a_streams_window_is_routed_by_its_levels_being_the_sessions(development_studies):
     """Seeds 100-104: 600-sample windows of the test recordings, as the live router sees them.
 
     Compared one way (the window's levels among the session's), 401 of 405
     windows go to their own session; both ways (a window lacks most levels), 379.
     """
-    from driftlib.twin import TwinConfig, simulate_study
-
     config = sig.SignatureConfig()
     right = {True: 0, False: 0}
-    for seed in range(100, 105):
-        meta, train, test = simulate_study(TwinConfig(), seed=seed)
+    for meta, train, test in development_studies[:5]:
         known = {e: sig.signature(train[e].voltage_v, config) for e in meta.experiments}
         for e in meta.experiments:
             v = test[e].voltage_v.to_numpy()

@@ -111,9 +111,10 @@ def _twin(args) -> int:
 
 
 def _reproduce(args) -> int:
-    try:
-        import papermill as pm
-    except ImportError:
+    import importlib.util
+
+    # Found, not imported: papermill's import takes seconds, and a mistake below should not wait for it.
+    if importlib.util.find_spec("papermill") is None:
         print("reproduce: the workbook needs papermill and a Jupyter kernel; install them with "
               "pip install 'driftlib[workbook]' (or use the checkout's make reproduce)", file=sys.stderr)
         return 2
@@ -130,11 +131,15 @@ def _reproduce(args) -> int:
                              cluster=args.cluster)
     try:
         reproduce(config)
-    except pm.PapermillExecutionError:
-        return 1
     except ValueError as err:
         print(f"reproduce: {err}", file=sys.stderr)
         return 2
+    except Exception as err:
+        from papermill import PapermillExecutionError
+
+        if isinstance(err, PapermillExecutionError):
+            return 1  # reproduce() has named the notebook and cell, and written it into summary.md
+        raise
     return 0
 
 

@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["ReproduceConfig", "notebooks", "reproduce", "peak_rss_mb", "ROOT"]
+__all__ = ["ReproduceConfig", "notebooks", "select_notebooks", "reproduce", "peak_rss_mb", "ROOT"]
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = ROOT / "notebooks"
@@ -73,6 +73,25 @@ def notebooks(folder: Path = NOTEBOOKS) -> list[Path]:
     return sorted(p for p in folder.glob("[0-9][0-9]_*.ipynb"))
 
 
+def select_notebooks(only: tuple = (), folder: Path = NOTEBOOKS) -> list[Path]:
+    """The numbered notebooks whose names start with one of ``only`` (all when empty), in run order.
+
+    Raises ``ValueError`` naming the notebooks when there are none or none matches.
+
+    >>> [nb.name for nb in select_notebooks(("20",))]
+    ['20_hysteresis.ipynb']
+    """
+    found = notebooks(folder)
+    if not found:
+        raise ValueError(f"no numbered notebooks in {folder}: reproduce runs the workbook of a "
+                         "driftlib checkout (git clone, then make reproduce)")
+    todo = [nb for nb in found if not only or nb.name.startswith(tuple(only))]
+    if not todo:
+        raise ValueError(f"no notebook matches --only {' '.join(only)}; the notebooks are "
+                         + ", ".join(nb.name for nb in found))
+    return todo
+
+
 def _write_summary(out: Path, status: str, done: list[tuple[str, float]], error: str = "",
                    peak_mb: float | None = None) -> None:
     from .kernels import blas_kernels, cpu_name
@@ -101,24 +120,20 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
     Raises ``papermill.PapermillExecutionError`` (after recording it in
     ``summary.md``) when a notebook fails.
     """
+    # Every check of the configuration comes before papermill's import (about 3 s) and before
+    # the report folder is made, so a mistake costs neither.
+    todo = select_notebooks(config.only)
+    from .methods import resolve
+
+    methods = ",".join(resolve(config.methods))
     import papermill as pm
 
-    if not notebooks():
-        raise ValueError(f"no numbered notebooks in {NOTEBOOKS}: reproduce runs the workbook of a "
-                         "driftlib checkout (git clone, then make reproduce)")
     out = Path(config.out_dir or ROOT / "reports" / time.strftime("%Y%m%d-%H%M%S")).resolve()
     for sub in ("notebooks", "figures", "tables"):
         (out / sub).mkdir(parents=True, exist_ok=True)
-    from .methods import resolve
-
     params = {"DATA_DIR": str(Path(config.data_dir).resolve()), "OUT_DIR": str(out),
-              "SEED": config.seed, "SMOKE": config.smoke, "TRIALS": config.trials,
-              "METHODS": ",".join(resolve(config.methods)),
+              "SEED": config.seed, "SMOKE": config.smoke, "TRIALS": config.trials, "METHODS": methods,
               "PUBLIC_DATA_DIR": str(Path(config.public_data_dir).resolve()), "CLUSTER": config.cluster}
-    todo = [nb for nb in notebooks() if not config.only or nb.name.startswith(tuple(config.only))]
-    if not todo:
-        raise ValueError(f"no notebook matches --only {' '.join(config.only)}; the notebooks are "
-                         + ", ".join(nb.name for nb in notebooks()))
     # The kernel imports driftlib from this checkout, whatever its working folder.
     os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     done: list[tuple[str, float]] = []

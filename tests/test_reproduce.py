@@ -96,6 +96,7 @@ def test_bad_reproduce_arguments_are_one_line(tmp_path):
                                  *args], cwd=ROOT, capture_output=True, text=True)
         assert result.returncode == 2 and message in result.stderr
         assert "Traceback" not in result.stderr and result.stderr.count("\n") == 1
+    assert not (tmp_path / "r").exists()  # a mistake is found before the report folder is made
 
 
 def test_failing_notebook_stops_the_run_and_says_so(tmp_path):

@@ -356,7 +356,8 @@ def main(argv=None) -> int:
     sw.add_argument("--seeds", default="0", help="comma-separated seeds (default 0)")
     sw.add_argument("--set", action="append", default=[], metavar="NAME[:key=value,...]",
                     help="a named training setting, e.g. short:adapt_epochs=200,static_epochs=20 "
-                         "(repeatable; default: the paper's settings)")
+                         "(repeatable; default: the paper's settings; sample counts such as batch_size "
+                         "are at 30 Hz, scaled to each study's sample_rate_hz)")
     sw.add_argument("--methods", type=_methods, default="all", help="'all' (default) or comma-separated registered names")
     sw.add_argument("--trials", type=POSITIVE_INT, default=1)
     sw.add_argument("--workers", type=POSITIVE_INT, default=2, help="local processes (without --cluster)")

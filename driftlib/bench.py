@@ -153,7 +153,7 @@ def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
     configure_torch()
     study = load_study(data_dir)
     ensure_base(study)
-    config = TrainingConfig().smoke() if smoke else TrainingConfig()
+    config = (TrainingConfig().smoke() if smoke else TrainingConfig()).at_sample_rate(study.meta.sample_rate_hz)
     tasks = Task.from_study(study, config.max_samples)
     names = resolve(methods)
     kernels_s = load_kernels(tasks[0].input_channels)

@@ -51,7 +51,7 @@ import sys
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -259,7 +259,7 @@ def replay_stream(model, voltage_v, config: "LiveConfig | None" = None,
     >>> estimates.shape, swaps
     ((50,), [])
     """
-    config = config or LiveConfig()
+    config = (config or LiveConfig()).at_sample_rate(model.sample_rate_hz)  # as a live session does
     estimator, router = StreamingEstimator(model.net), StreamRouter.for_model(model, config)
     estimates, swaps = [], []
     restarts = set(int(i) for i in restarts_at)
@@ -282,6 +282,10 @@ class LiveConfig:
     adapt : with a camera, collect one session of labelled samples after an
         alarm or a board restart and adapt the model on it in the background.
     max_interp_gap_s : longest camera gap the angle is interpolated across.
+
+    The ``*_samples`` counts are at 30 Hz, the rig's default rate; a
+    :class:`LiveSession` scales them to its model's ``sample_rate_hz``
+    (:meth:`at_sample_rate`), so that they keep their durations.
     """
 
     seconds: float | None = None
@@ -298,6 +302,20 @@ class LiveConfig:
     route_window_samples: int = 600
     route_min_samples: int = 300
     route_patience: int = 3
+
+    def at_sample_rate(self, sample_rate_hz: float) -> "LiveConfig":
+        """A copy whose sample counts span at ``sample_rate_hz`` what this config's span at 30 Hz.
+
+        >>> LiveConfig().at_sample_rate(60.0).route_window_samples
+        1200
+        """
+        from .strategies import PAPER_SAMPLE_RATE_HZ
+
+        if not (isinstance(sample_rate_hz, (int, float)) and np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+            raise ValueError(f"sample_rate_hz must be a positive number, got {sample_rate_hz!r}")
+        scale = float(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ
+        counts = ("gate_window_samples", "gate_check_every_samples", "route_window_samples", "route_min_samples")
+        return replace(self, **{name: max(1, int(round(getattr(self, name) * scale))) for name in counts})
 
 
 #: The live table's columns. ``board_sample`` is the frame's sequence number, the
@@ -328,6 +346,7 @@ class LiveSession:
             raise IsADirectoryError(f"{self.out} is a folder; expected a file such as {self.out / 'live.csv'}")
         if self.out.exists() and not overwrite:
             raise FileExistsError(f"{self.out} already exists; pass --overwrite to replace it")
+        config = config.at_sample_rate(model.sample_rate_hz)  # the counts keep their durations
         self.model, self.reader, self.config = model, reader, config
         self.camera, self.tracker, self.progress = camera, tracker, progress
         self.estimator = StreamingEstimator(model.net)

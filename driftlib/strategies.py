@@ -40,8 +40,14 @@ import numpy as np
 from .network import DriftNet, channels, predict
 from .training import Batches, LossWeights, run_phase
 
-__all__ = ["TrainingConfig", "run_config", "Task", "MethodResult", "TrialSeeds", "SharedModels", "train_base",
+__all__ = ["TrainingConfig", "PAPER_SAMPLE_RATE_HZ", "run_config", "Task", "MethodResult", "TrialSeeds", "SharedModels", "train_base",
            "train_naive", "run_method", "rmse_deg", "evaluate", "random_init_rmse"]
+
+#: The rate the paper's sample counts refer to (the authors' rig samples at about 30 Hz).
+PAPER_SAMPLE_RATE_HZ = 30.0
+#: The settings counted in samples, which stand for durations: at 30 Hz a 128-sample sequence is
+#: 4.3 s (about one pulse of the programme), 1600 samples 53 s, 200 samples one 6.7 s cycle.
+_DURATION_FIELDS = ("batch_size", "max_samples", "buffer_samples", "gate_window_samples")
 
 _INT_FIELDS = {"batch_size": 1, "max_samples": 1, "base_epochs": 0, "baseline_epochs": 0,
                "adapt_epochs": 0, "static_epochs": 0, "buffer_samples": 1, "gate_window_samples": 1}
@@ -89,6 +95,27 @@ class TrainingConfig:
         """Tiny epoch counts, for tests and ``--smoke`` runs."""
         return replace(self, base_epochs=4, baseline_epochs=4, adapt_epochs=6, static_epochs=2)
 
+    def at_sample_rate(self, sample_rate_hz: float) -> "TrainingConfig":
+        """A copy whose sample counts span at ``sample_rate_hz`` what this config's span at 30 Hz.
+
+        The paper's counts (sequence, labelled samples, replay buffer, gate
+        window) are durations of a 30 Hz recording. Taken as they are at
+        another rate they are other durations: at 90 Hz a 128-sample
+        sequence is 1.4 s, shorter than a pulse, and 1600 labelled samples
+        are the first 18 s of a 53 s recording. Epoch counts, learning rate
+        and loss weights are kept.
+
+        >>> TrainingConfig().at_sample_rate(90.0).batch_size
+        384
+        >>> TrainingConfig().at_sample_rate(30.0) == TrainingConfig()
+        True
+        """
+        if isinstance(sample_rate_hz, bool) or not isinstance(sample_rate_hz, (int, float)) \
+                or not math.isfinite(sample_rate_hz) or sample_rate_hz <= 0:
+            raise ValueError(f"sample_rate_hz must be a positive number, got {sample_rate_hz!r}")
+        scale = float(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ
+        return replace(self, **{name: max(1, int(round(getattr(self, name) * scale))) for name in _DURATION_FIELDS})
+
     def with_epochs(self, **epochs) -> "TrainingConfig":
         """A copy with some epoch counts changed (``None`` keeps a count)."""
         names = {f.name for f in fields(self) if f.name.endswith("_epochs")}
@@ -101,6 +128,8 @@ class TrainingConfig:
 def run_config(study, smoke: bool = False, gate_threshold_v="0.0005", **epochs) -> TrainingConfig:
     """The training settings of a notebook run: the paper's, or tiny ones when ``smoke``.
 
+    Their sample counts are scaled to the study's ``sample_rate_hz``
+    (:meth:`TrainingConfig.at_sample_rate`; unchanged at 30 Hz).
     ``epochs`` overrides epoch counts (``base_epochs=...``; ``None`` keeps
     one); ``gate_threshold_v`` is a number in the input's unit or
     ``"calibrated"`` (:func:`driftlib.gate.calibrate_threshold` on ``study``).
@@ -108,6 +137,7 @@ def run_config(study, smoke: bool = False, gate_threshold_v="0.0005", **epochs) 
     from .gate import resolve_threshold
 
     config = (TrainingConfig().smoke() if smoke else TrainingConfig()).with_epochs(**epochs)
+    config = config.at_sample_rate(study.meta.sample_rate_hz)
     signals = {e: study.inputs(study.train[e]) for e in study.meta.experiments}
     threshold = resolve_threshold(gate_threshold_v, signals, config.gate_window_samples)
     return replace(config, gate_threshold_v=threshold)

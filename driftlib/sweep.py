@@ -59,7 +59,9 @@ def parse_setting(text: str) -> tuple[str, dict]:
 class SweepConfig:
     """What a sweep runs: every combination of studies, trainings and seeds, ``trials`` each.
 
-    trainings : name -> TrainingConfig (default: the paper's settings, "paper").
+    trainings : name -> TrainingConfig (default: the paper's settings, "paper"). Its
+        sample counts are at 30 Hz; each study's copy is scaled to the study's
+        rate (:meth:`~driftlib.strategies.TrainingConfig.at_sample_rate`).
     """
 
     studies: tuple
@@ -86,6 +88,7 @@ def run_sweep(config: SweepConfig, progress=stderr_line) -> pd.DataFrame:
         study = load_study(study_path)
         ensure_base(study)
         for training_name, training in config.trainings.items():
+            training = training.at_sample_rate(study.meta.sample_rate_hz)  # counts are at 30 Hz
             tasks = Task.from_study(study, training.max_samples)
             for seed in config.seeds:
                 for trial in range(config.trials):

@@ -76,6 +76,28 @@ def test_configs_are_frozen_documented_and_validated():
         GridConfig(methods=("tl", "magic"))
 
 
+def test_sample_counts_keep_their_durations_at_another_sample_rate(tmp_path):
+    from driftlib.live import LiveConfig
+    from driftlib.twin import SCENARIOS, simulate_study
+
+    paper = TrainingConfig()
+    assert paper.at_sample_rate(30.0) == paper and LiveConfig().at_sample_rate(30) == LiveConfig()
+    fast = paper.at_sample_rate(90.0)
+    assert (fast.batch_size, fast.max_samples, fast.buffer_samples, fast.gate_window_samples) == (384, 4800, 600, 600)
+    assert (fast.adapt_epochs, fast.lr, fast.loss) == (paper.adapt_epochs, paper.lr, paper.loss)
+    live = LiveConfig().at_sample_rate(90.0)
+    assert (live.gate_window_samples, live.route_window_samples, live.route_min_samples) == (600, 1800, 900)
+    for bad in (0, -30.0, float("nan"), True):
+        with pytest.raises(ValueError, match="sample_rate_hz"):
+            paper.at_sample_rate(bad)
+    # A study recorded at 90 Hz: 53 s are 4800 samples, and its tasks keep all of them (not the first 18 s).
+    simulate_study(replace(SCENARIOS["small"], sample_rate_hz=90.0, n_samples=2400), seed=3, out=tmp_path)
+    study = load_study(tmp_path)
+    config = strategies.run_config(study)
+    assert (config.batch_size, config.max_samples) == (384, 4800)
+    assert len(Task.from_study(study, config.max_samples)[0].train_angle_deg) == 2400
+
+
 def test_baseline_is_never_trained_after_task_0(tasks):
     res = run_method("baseline", tasks, TINY, seed=1)
     assert (res.rmse_matrix == res.rmse_matrix[0]).all()

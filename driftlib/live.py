@@ -51,7 +51,7 @@ import sys
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -309,13 +309,10 @@ class LiveConfig:
         >>> LiveConfig().at_sample_rate(60.0).route_window_samples
         1200
         """
-        from .strategies import PAPER_SAMPLE_RATE_HZ
+        from .strategies import rescale_sample_counts
 
-        if not (isinstance(sample_rate_hz, (int, float)) and np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
-            raise ValueError(f"sample_rate_hz must be a positive number, got {sample_rate_hz!r}")
-        scale = float(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ
         counts = ("gate_window_samples", "gate_check_every_samples", "route_window_samples", "route_min_samples")
-        return replace(self, **{name: max(1, int(round(getattr(self, name) * scale))) for name in counts})
+        return rescale_sample_counts(self, counts, sample_rate_hz)
 
 
 #: The live table's columns. ``board_sample`` is the frame's sequence number, the

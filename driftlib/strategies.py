@@ -40,14 +40,25 @@ import numpy as np
 from .network import DriftNet, channels, predict
 from .training import Batches, LossWeights, run_phase
 
-__all__ = ["TrainingConfig", "PAPER_SAMPLE_RATE_HZ", "run_config", "Task", "MethodResult", "TrialSeeds", "SharedModels", "train_base",
-           "train_naive", "run_method", "rmse_deg", "evaluate", "random_init_rmse"]
+__all__ = ["TrainingConfig", "PAPER_SAMPLE_RATE_HZ", "rescale_sample_counts", "run_config", "Task", "MethodResult",
+           "TrialSeeds", "SharedModels", "train_base", "train_naive", "run_method", "rmse_deg", "evaluate",
+           "random_init_rmse"]
 
 #: The rate the paper's sample counts refer to (the authors' rig samples at about 30 Hz).
 PAPER_SAMPLE_RATE_HZ = 30.0
 #: The settings counted in samples, which stand for durations: at 30 Hz a 128-sample sequence is
 #: 4.3 s (about one pulse of the programme), 1600 samples 53 s, 200 samples one 6.7 s cycle.
 _DURATION_FIELDS = ("batch_size", "max_samples", "buffer_samples", "gate_window_samples")
+
+
+def rescale_sample_counts(config, names, sample_rate_hz: float):
+    """A copy of the dataclass ``config`` whose fields ``names``, sample counts at 30 Hz, span the same
+    durations at ``sample_rate_hz`` (rounded, at least 1)."""
+    if isinstance(sample_rate_hz, bool) or not isinstance(sample_rate_hz, (int, float, np.floating)) \
+            or not math.isfinite(sample_rate_hz) or sample_rate_hz <= 0:
+        raise ValueError(f"sample_rate_hz must be a positive number, got {sample_rate_hz!r}")
+    scale = float(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ
+    return replace(config, **{name: max(1, int(round(getattr(config, name) * scale))) for name in names})
 
 _INT_FIELDS = {"batch_size": 1, "max_samples": 1, "base_epochs": 0, "baseline_epochs": 0,
                "adapt_epochs": 0, "static_epochs": 0, "buffer_samples": 1, "gate_window_samples": 1}
@@ -110,11 +121,7 @@ class TrainingConfig:
         >>> TrainingConfig().at_sample_rate(30.0) == TrainingConfig()
         True
         """
-        if isinstance(sample_rate_hz, bool) or not isinstance(sample_rate_hz, (int, float)) \
-                or not math.isfinite(sample_rate_hz) or sample_rate_hz <= 0:
-            raise ValueError(f"sample_rate_hz must be a positive number, got {sample_rate_hz!r}")
-        scale = float(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ
-        return replace(self, **{name: max(1, int(round(getattr(self, name) * scale))) for name in _DURATION_FIELDS})
+        return rescale_sample_counts(self, _DURATION_FIELDS, sample_rate_hz)
 
     def with_epochs(self, **epochs) -> "TrainingConfig":
         """A copy with some epoch counts changed (``None`` keeps a count)."""

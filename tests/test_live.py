@@ -253,3 +253,14 @@ def test_the_router_waits_for_min_samples_and_starts_again_after_a_restart(route
     assert not calls  # 299 samples of the new session: not yet routed
     with pytest.raises(ValueError, match="min_samples"):
         StreamRouter(model, window_samples=200, min_samples=300)
+
+
+def test_a_live_session_keeps_its_windows_durations_at_the_models_sample_rate(model_dir, tmp_path):
+    import dataclasses
+
+    model = load_model(model_dir, input_channels=1)
+    at_30 = LiveSession(model, reader=None, out=tmp_path / "a.csv", progress=False)
+    at_90 = LiveSession(dataclasses.replace(model, sample_rate_hz=90.0), reader=None, out=tmp_path / "b.csv",
+                        progress=False)
+    assert at_30.config == LiveConfig() and at_30.gate.window_samples == 200
+    assert at_90.config == LiveConfig().at_sample_rate(90.0) and at_90.gate.window_samples == 600

@@ -95,7 +95,7 @@ def _prepare_out(out: Path, overwrite: bool, command: str) -> None:
 
 
 def _twin(args) -> int:
-    from .twin import SCENARIOS, simulate_study, with_experiments
+    from .twin import SCENARIOS, simulate_study, with_experiments, with_sample_rate
 
     config = SCENARIOS[args.scenario]
     if args.experiments is not None:
@@ -104,6 +104,8 @@ def _twin(args) -> int:
                   file=sys.stderr)
             return 2
         config = with_experiments(config, args.experiments)
+    if args.sample_rate_hz is not None:
+        config = with_sample_rate(config, args.sample_rate_hz)
     _prepare_out(args.out, args.overwrite, "twin")
     meta, _, _ = simulate_study(config, seed=args.seed, out=args.out, name=f"twin-{args.scenario}")
     print(f"wrote {len(meta.experiments)} experiments to {args.out} (base: {meta.base})")
@@ -301,6 +303,8 @@ def main(argv=None) -> int:
     twin.add_argument("--experiments", type=int, default=None, help="number of experiments (at least 2)")
     twin.add_argument("--overwrite", action="store_true", help="replace the study already in --out")
     twin.add_argument("--scenario", default="paper", choices=["paper", "small"])
+    twin.add_argument("--sample-rate-hz", type=POSITIVE, default=None,
+                      help="the rig's sample rate (default 30, the paper's); recordings keep their length in seconds")
     twin.set_defaults(func=_twin)
 
     imp = sub.add_parser("import", help="turn public recordings into a study")

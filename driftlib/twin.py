@@ -81,7 +81,8 @@ from .study import COLUMNS, StudyMeta, write_study
 
 __all__ = ["ProgrammeConfig", "ActuatorConfig", "PiezoConfig", "ElectronicsConfig",
            "CameraConfig", "RestartRanges", "TwinConfig", "Restart", "draw_restart",
-           "Programme", "draw_programme", "pressure_programme", "simulate_recording", "simulate_study", "SCENARIOS"]
+           "Programme", "draw_programme", "pressure_programme", "simulate_recording", "simulate_study", "SCENARIOS",
+           "with_experiments", "with_sample_rate"]
 
 
 @dataclass(frozen=True)
@@ -452,3 +453,18 @@ def simulate_study(config: TwinConfig = TwinConfig(), seed: int = 0, out: str | 
 def with_experiments(config: TwinConfig, n_experiments: int) -> TwinConfig:
     """The same scenario with another number of experiments."""
     return replace(config, n_experiments=n_experiments)
+
+
+def with_sample_rate(config: TwinConfig, sample_rate_hz: float) -> TwinConfig:
+    """The same scenario sampled at ``sample_rate_hz``, its recordings as long in seconds.
+
+    The rig's physics is in seconds (pulse periods, lags, time constants,
+    drift per second), so only the clock and the number of samples change.
+
+    >>> with_sample_rate(TwinConfig(), 90.0).n_samples
+    4800
+    """
+    if not sample_rate_hz > 0:
+        raise ValueError(f"sample_rate_hz must be a positive number, got {sample_rate_hz!r}")
+    n_samples = int(round(config.n_samples * sample_rate_hz / config.sample_rate_hz))
+    return replace(config, sample_rate_hz=float(sample_rate_hz), n_samples=n_samples)

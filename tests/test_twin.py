@@ -8,6 +8,7 @@ import pytest
 
 from driftlib import twin
 from driftlib.hysteresis import cycle_areas_v_deg, loop_area_v_deg, split_cycles
+from driftlib.study import load_study
 from tests.conftest import ROOT
 
 QUIET = replace(
@@ -34,6 +35,15 @@ def test_cli_same_seed_same_bytes_other_seed_other_study(tmp_path):
     match, mismatch, errors = filecmp.cmpfiles(tmp_path / "a", tmp_path / "b", files, shallow=False)
     assert not mismatch and not errors
     assert (tmp_path / "a" / "train" / "0.txt").read_bytes() != (tmp_path / "c" / "train" / "0.txt").read_bytes()
+
+
+def test_cli_simulates_the_rig_at_another_sample_rate(tmp_path):
+    subprocess.run([sys.executable, "-m", "driftlib", "twin", "--out", str(tmp_path), "--scenario", "small",
+                    "--sample-rate-hz", "90"], check=True, cwd=ROOT)
+    study = load_study(tmp_path)
+    assert study.meta.sample_rate_hz == 90.0
+    times = study.train["0"].time_s.to_numpy()
+    assert len(times) == 1200 and abs(np.median(np.diff(times)) - 1 / 90) < 1e-3  # 400 samples at 30 Hz: 13.3 s
 
 
 def test_committed_default_study_regenerates_byte_for_byte(tmp_path):

@@ -459,7 +459,8 @@ def with_sample_rate(config: TwinConfig, sample_rate_hz: float) -> TwinConfig:
     """The same scenario sampled at ``sample_rate_hz``, its recordings as long in seconds.
 
     The rig's physics is in seconds (pulse periods, lags, time constants,
-    drift per second), so only the clock and the number of samples change.
+    drift per second), so only the clock and the number of samples change;
+    the ADC's white noise stays per sample, as a real converter's does.
 
     >>> with_sample_rate(TwinConfig(), 90.0).n_samples
     4800

@@ -173,10 +173,10 @@ class StreamRouter:
     (:meth:`driftlib.saved_model.SavedModel.reader`, as part of a recording:
     the window's pulse levels must be among a session's, not all of them);
     a session other than the current one must come up ``patience`` checks
-    in a row before it takes over (one window's signature can be near two sessions), so one
-    odd window does not swap experts. Until the first route the latest
-    session's expert reads; after a board restart (:meth:`restart`) the
-    window fills again before the next route. ``offset_v`` is the input
+    in a row before it takes over (one window's signature can be near two
+    sessions), so one odd window does not swap experts. Until the first
+    route the latest session's expert reads; after a board restart
+    (:meth:`restart`) the window fills again before the next route. ``offset_v`` is the input
     offset the reading expert's label-free mode subtracts (0 otherwise).
     """
 

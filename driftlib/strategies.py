@@ -60,6 +60,7 @@ def rescale_sample_counts(config, names, sample_rate_hz: float):
     scale = float(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ
     return replace(config, **{name: max(1, int(round(getattr(config, name) * scale))) for name in names})
 
+
 _INT_FIELDS = {"batch_size": 1, "max_samples": 1, "base_epochs": 0, "baseline_epochs": 0,
                "adapt_epochs": 0, "static_epochs": 0, "buffer_samples": 1, "gate_window_samples": 1}
 

@@ -78,7 +78,7 @@ def test_configs_are_frozen_documented_and_validated():
 
 def test_sample_counts_keep_their_durations_at_another_sample_rate(tmp_path):
     from driftlib.live import LiveConfig
-    from driftlib.twin import SCENARIOS, simulate_study
+    from driftlib.twin import SCENARIOS, simulate_study, with_sample_rate
 
     paper = TrainingConfig()
     assert paper.at_sample_rate(30.0) == paper and LiveConfig().at_sample_rate(30) == LiveConfig()
@@ -91,7 +91,7 @@ def test_sample_counts_keep_their_durations_at_another_sample_rate(tmp_path):
         with pytest.raises(ValueError, match="sample_rate_hz"):
             paper.at_sample_rate(bad)
     # A study recorded at 90 Hz: 53 s are 4800 samples, and its tasks keep all of them (not the first 18 s).
-    simulate_study(replace(SCENARIOS["small"], sample_rate_hz=90.0, n_samples=2400), seed=3, out=tmp_path)
+    simulate_study(with_sample_rate(replace(SCENARIOS["small"], n_samples=800), 90.0), seed=3, out=tmp_path)
     study = load_study(tmp_path)
     config = strategies.run_config(study)
     assert (config.batch_size, config.max_samples) == (384, 4800)

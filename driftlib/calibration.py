@@ -9,6 +9,14 @@ cannot pin the spread of unseen restarts; the twin is tested against
 Where the authors' digitised Fig. 5 is available, :func:`reference_statistics`
 measures pulse counts, peak angles and resting angles from it directly.
 
+Durations are counted in samples *at the paper's 30 Hz*
+(:data:`~driftlib.study.PAPER_SAMPLE_RATE_HZ`), the unit the published
+targets are read in ("rise about 55 samples"): a recording at another rate
+is analysed at its own rate (the pulse-finding distances scaled to it) and
+its rise, fall, rest, period and lead converted, so that a 90 Hz recording
+of the same finger gives the same numbers. Its rate is ``sample_rate_hz``
+where given, else read from its ``time_s`` column (:func:`sample_rate_hz_of`).
+
 Example
 -------
 >>> from driftlib.twin import TwinConfig, simulate_study
@@ -27,9 +35,10 @@ import pandas as pd
 from scipy.signal import find_peaks
 
 from .hysteresis import loop_area_v_deg, split_cycles
+from .study import PAPER_SAMPLE_RATE_HZ
 
 __all__ = ["PUBLISHED", "ACCEPTED", "PUBLISHED_NAIVE", "recording_statistics", "study_statistics",
-           "reference_statistics", "comparison_table", "out_of_range", "naive_reading",
+           "reference_statistics", "comparison_table", "out_of_range", "naive_reading", "sample_rate_hz_of",
            "ShapeTarget", "SHAPE_TARGETS", "pulse_shapes", "shape_statistics", "restart_spread",
            "shape_summary", "shape_table", "shape_misses", "SPREAD_TARGETS", "shape_target_rates"]
 
@@ -67,26 +76,58 @@ ACCEPTED = {
 PUBLISHED_NAIVE = {"rmse_deg": (5.5, 17.8), "peak_ratio": (0.55, 0.80), "rest_reading_deg": (8.0, 12.0)}
 
 
-def naive_reading(truth_deg, pred_deg) -> dict:
+def naive_reading(truth_deg, pred_deg, sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> dict:
     """RMSE, median predicted/true peak ratio and median reading at rest of a model."""
     truth, pred = np.asarray(truth_deg, float), np.asarray(pred_deg, float)
-    peaks = _pulse_peaks(truth)
+    peaks = _pulse_peaks(truth, sample_rate_hz)
     rest = truth <= np.percentile(truth, 20)
     return {"rmse_deg": float(np.sqrt(np.mean((pred - truth) ** 2))),
             "peak_ratio": float(np.median(pred[peaks] / truth[peaks])) if len(peaks) else np.nan,
             "rest_reading_deg": float(np.median(pred[rest])), "rest_truth_deg": float(np.median(truth[rest]))}
 
 
-def _pulse_peaks(angle_deg: np.ndarray) -> np.ndarray:
-    peaks, _ = find_peaks(angle_deg, prominence=4.0, distance=60)
+#: Angle peaks closer than this are one pulse (2 s: 60 samples at 30 Hz; the programme's pulses
+#: are 4.7 s or 6.7 s apart).
+MIN_PULSE_SPACING_S = 2.0
+
+
+def sample_rate_hz_of(frame: pd.DataFrame, sample_rate_hz: float | None = None) -> float:
+    """A recording's sample rate: ``sample_rate_hz`` if given, else one over the median step of its
+    ``time_s`` column, else the paper's 30 Hz (a frame without a clock).
+
+    >>> sample_rate_hz_of(pd.DataFrame({"time_s": np.arange(10) / 90.0}))
+    90.0
+    >>> sample_rate_hz_of(pd.DataFrame({"angle_deg": [0.0, 1.0]}))
+    30.0
+    """
+    if sample_rate_hz is None:
+        if "time_s" not in frame or len(frame) < 2:
+            return PAPER_SAMPLE_RATE_HZ
+        step_s = float(np.median(np.diff(frame["time_s"].to_numpy(float))))
+        if not step_s > 0:
+            raise ValueError(f"time_s does not increase (median step {step_s} s): the sample rate cannot be "
+                             "read from it; pass sample_rate_hz")
+        return round(1.0 / step_s, 6)
+    if not sample_rate_hz > 0:
+        raise ValueError(f"sample_rate_hz must be a positive number, got {sample_rate_hz!r}")
+    return float(sample_rate_hz)
+
+
+def _samples_at(rate_hz: float, seconds: float) -> int:
+    """``seconds`` as a whole number of samples at ``rate_hz`` (at least 1)."""
+    return max(1, int(round(seconds * rate_hz)))
+
+
+def _pulse_peaks(angle_deg: np.ndarray, sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> np.ndarray:
+    peaks, _ = find_peaks(angle_deg, prominence=4.0, distance=_samples_at(sample_rate_hz, MIN_PULSE_SPACING_S))
     return peaks
 
 
-def recording_statistics(frame: pd.DataFrame) -> dict:
-    """Statistics of one recording that the published figures let us compare."""
+def recording_statistics(frame: pd.DataFrame, sample_rate_hz: float | None = None) -> dict:
+    """Statistics of one recording that the published figures let us compare (rate: :func:`sample_rate_hz_of`)."""
     v = frame["voltage_v"].to_numpy()
     a = frame["angle_deg"].to_numpy()
-    peaks = _pulse_peaks(a)
+    peaks = _pulse_peaks(a, sample_rate_hz_of(frame, sample_rate_hz))
     troughs = [a[s:e].min() for s, e in zip(peaks[:-1], peaks[1:])]
     steps = np.diff(np.unique(v))
     return {
@@ -103,9 +144,9 @@ def recording_statistics(frame: pd.DataFrame) -> dict:
     }
 
 
-def study_statistics(recordings: dict[str, pd.DataFrame]) -> pd.DataFrame:
+def study_statistics(recordings: dict[str, pd.DataFrame], sample_rate_hz: float | None = None) -> pd.DataFrame:
     """One row of :func:`recording_statistics` per experiment, plus the base flag."""
-    table = pd.DataFrame([{"experiment": e, **recording_statistics(df)}
+    table = pd.DataFrame([{"experiment": e, **recording_statistics(df, sample_rate_hz)}
                           for e, df in recordings.items()])
     table["lowest_area"] = table["loop_area_v_deg"] == table["loop_area_v_deg"].min()
     return table
@@ -173,7 +214,7 @@ def _crossing(x: np.ndarray, y: np.ndarray, level: float, rising: bool) -> float
     return float(y[i - 1] + w * (y[i] - y[i - 1]))
 
 
-def pulse_shapes(frame: pd.DataFrame) -> pd.DataFrame:
+def pulse_shapes(frame: pd.DataFrame, sample_rate_hz: float | None = None) -> pd.DataFrame:
     """One row per complete angle pulse: its timing, voltage peak and loop widths.
 
     A pulse runs from one angle minimum to the next (as in the hysteresis
@@ -184,7 +225,9 @@ def pulse_shapes(frame: pd.DataFrame) -> pd.DataFrame:
 
     - ``peak_deg``, ``height_deg``, ``peak_v`` (the pulse's highest voltage);
     - ``rise_samples`` / ``fall_samples``: 10-90 % of the height on the way
-      up and down; ``rest_samples``: samples within 10 % of the height above rest;
+      up and down; ``rest_samples``: samples within 10 % of the height above rest
+      (these and the lead in samples at 30 Hz, whatever the recording's rate;
+      see the module's docstring);
     - ``width_25`` / ``width_50`` / ``width_75``: loading minus unloading
       voltage at 25/50/75 % of the height, over ``peak_v``;
     - ``lead_at_peak_samples``: the angle's peak minus the voltage's peak;
@@ -203,7 +246,9 @@ def pulse_shapes(frame: pd.DataFrame) -> pd.DataFrame:
     """
     v = frame["voltage_v"].to_numpy(float)
     a = frame["angle_deg"].to_numpy(float)
-    cycles = split_cycles(a, min_prominence_deg=4.0, min_distance_samples=60)
+    rate_hz = sample_rate_hz_of(frame, sample_rate_hz)
+    per_paper_sample = PAPER_SAMPLE_RATE_HZ / rate_hz  # this recording's samples -> samples at 30 Hz
+    cycles = split_cycles(a, min_prominence_deg=4.0, min_distance_samples=_samples_at(rate_hz, MIN_PULSE_SPACING_S))
     rows = []
     for s, e in cycles[1:-1] if len(cycles) > 2 else []:
         seg_a, seg_v = a[s:e + 1], v[s:e + 1]
@@ -232,8 +277,9 @@ def pulse_shapes(frame: pd.DataFrame) -> pd.DataFrame:
         loads = {f"load_v_{d}": (_crossing(up_a, up_v, float(d), True) if up_a.max() >= d else np.nan)
                  for d in (20, 30, 45)}
         rows.append({"start": s, "peak_deg": float(seg_a[p]), "height_deg": float(height), "peak_v": peak_v,
-                     "rise_samples": rise, "fall_samples": fall, "rest_samples": int(at_rest.sum()),
-                     **widths, "lead_at_peak_samples": p - pv, "release_deg": release, **loads})
+                     "rise_samples": rise * per_paper_sample, "fall_samples": fall * per_paper_sample,
+                     "rest_samples": int(at_rest.sum()) * per_paper_sample, **widths,
+                     "lead_at_peak_samples": (p - pv) * per_paper_sample, "release_deg": release, **loads})
     return pd.DataFrame(rows)
 
 
@@ -248,7 +294,11 @@ def _hinge_slopes(peak_deg: np.ndarray, peak_v: np.ndarray, knee_deg: float = 50
     return float(coef[1]), float(coef[2])
 
 
-def _lead_by_xcorr(v: np.ndarray, a: np.ndarray, max_lag: int = 60) -> int:
+#: The longest voltage lead looked for (2 s: 60 samples at 30 Hz).
+MAX_LEAD_S = 2.0
+
+
+def _lead_by_xcorr(v: np.ndarray, a: np.ndarray, max_lag: int) -> int:
     """Lag (samples) by which the voltage leads the angle, by cross-correlation."""
     v, a = v - v.mean(), a - a.mean()
     lags = np.arange(0, max_lag + 1)
@@ -256,8 +306,8 @@ def _lead_by_xcorr(v: np.ndarray, a: np.ndarray, max_lag: int = 60) -> int:
     return int(lags[int(np.argmax(corr))])
 
 
-def shape_statistics(frame: pd.DataFrame) -> dict:
-    """The shape statistics of one recording (medians over its pulses).
+def shape_statistics(frame: pd.DataFrame, sample_rate_hz: float | None = None) -> dict:
+    """The shape statistics of one recording (medians over its pulses; durations in samples at 30 Hz).
 
     ``slope_below_mv_per_deg`` / ``slope_above_mv_per_deg`` are the slopes of
     a pulse's peak voltage against its peak angle below and above 50 deg (a
@@ -267,8 +317,10 @@ def shape_statistics(frame: pd.DataFrame) -> dict:
     """
     v = frame["voltage_v"].to_numpy(float)
     a = frame["angle_deg"].to_numpy(float)
-    shapes = pulse_shapes(frame)
-    peaks_all = split_cycles(a, min_prominence_deg=4.0, min_distance_samples=60)
+    rate_hz = sample_rate_hz_of(frame, sample_rate_hz)
+    per_paper_sample = PAPER_SAMPLE_RATE_HZ / rate_hz
+    shapes = pulse_shapes(frame, rate_hz)
+    peaks_all = split_cycles(a, min_prominence_deg=4.0, min_distance_samples=_samples_at(rate_hz, MIN_PULSE_SPACING_S))
     peak_idx = np.array([s + int(np.argmax(a[s:e])) for s, e in peaks_all])
     peak_v = np.array([v[s:e].max() for s, e in peaks_all])
     below, above = _hinge_slopes(a[peak_idx], peak_v) if len(peak_idx) else (np.nan, np.nan)
@@ -279,9 +331,9 @@ def shape_statistics(frame: pd.DataFrame) -> dict:
         "width_25": med("width_25"), "width_50": med("width_50"), "width_75": med("width_75"),
         "rise_samples": med("rise_samples"), "fall_samples": med("fall_samples"),
         "rest_samples": med("rest_samples"),
-        "period_samples": float(np.median(np.diff(peak_idx))) if len(peak_idx) > 1 else np.nan,
+        "period_samples": float(np.median(np.diff(peak_idx))) * per_paper_sample if len(peak_idx) > 1 else np.nan,
         "voltage_q1_v": float(np.percentile(v, 25)),
-        "lead_xcorr_samples": _lead_by_xcorr(v, a),
+        "lead_xcorr_samples": _lead_by_xcorr(v, a, _samples_at(rate_hz, MAX_LEAD_S)) * per_paper_sample,
         "lead_at_peak_samples": med("lead_at_peak_samples"),
         "release_deg": med("release_deg"),
         "peak_angle_voltage_corr": float(np.corrcoef(a[peak_idx], peak_v)[0, 1]) if len(peak_idx) > 2 else np.nan,
@@ -354,16 +406,20 @@ SHAPE_TARGETS = (
 )
 
 
-def shape_summary(recordings: dict[str, pd.DataFrame], base: str | None = None) -> dict:
+def shape_summary(recordings: dict[str, pd.DataFrame], base: str | None = None,
+                  sample_rate_hz: float | None = None) -> dict:
     """The study-level numbers of :data:`SHAPE_TARGETS` for any study, twin or recorded.
 
     Per-recording statistics are summarised by their median over the
     experiments, except where a target is about the spread (lowest/highest
     period, quartile and loop area), the deepest minimum, or a count
     ("shallow": never below -0.006 V; first quartile >= 0). ``base`` is the
-    base experiment, whose resting angle is reported on its own.
+    base experiment, whose resting angle is reported on its own. Durations
+    are in samples at 30 Hz whatever the study's rate (``sample_rate_hz``,
+    else each recording's ``time_s``; :func:`sample_rate_hz_of`).
     """
-    rows = {e: {**shape_statistics(df), **recording_statistics(df)} for e, df in recordings.items()}
+    rows = {e: {**shape_statistics(df, sample_rate_hz), **recording_statistics(df, sample_rate_hz)}
+            for e, df in recordings.items()}
     table = pd.DataFrame.from_dict(rows, orient="index")
     med = lambda col: float(table[col].median())  # noqa: E731
     out = {key: med(key) for key in ("slope_below_mv_per_deg", "slope_above_mv_per_deg", "slope_ratio",
@@ -385,7 +441,8 @@ def shape_summary(recordings: dict[str, pd.DataFrame], base: str | None = None) 
     return out
 
 
-def shape_table(recordings: dict[str, pd.DataFrame], base: str | None = None) -> pd.DataFrame:
+def shape_table(recordings: dict[str, pd.DataFrame], base: str | None = None,
+                sample_rate_hz: float | None = None) -> pd.DataFrame:
     """:func:`shape_summary` beside the published value and the accepted band, one row per target.
 
     Example
@@ -395,15 +452,16 @@ def shape_table(recordings: dict[str, pd.DataFrame], base: str | None = None) ->
     >>> list(shape_table(train, meta.base).columns)
     ['statistic', 'published', 'study', 'accepted_low', 'accepted_high', 'met']
     """
-    summary = shape_summary(recordings, base)
+    summary = shape_summary(recordings, base, sample_rate_hz)
     return pd.DataFrame([{"statistic": t.summary, "published": t.published, "study": summary[t.summary],
                           "accepted_low": t.low, "accepted_high": t.high,
                           "met": bool(t.low <= summary[t.summary] <= t.high)} for t in SHAPE_TARGETS])
 
 
-def shape_misses(recordings: dict[str, pd.DataFrame], base: str | None = None) -> list[str]:
+def shape_misses(recordings: dict[str, pd.DataFrame], base: str | None = None,
+                 sample_rate_hz: float | None = None) -> list[str]:
     """Every shape target a study misses, in words (empty when all are met)."""
-    table = shape_table(recordings, base)
+    table = shape_table(recordings, base, sample_rate_hz)
     return [f"{r.statistic} = {r.study:.4g}, accepted [{r.accepted_low}, {r.accepted_high}] (published {r.published})"
             for r in table.itertuples() if not r.met]
 

@@ -38,14 +38,13 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from .network import DriftNet, channels, predict
+from .study import PAPER_SAMPLE_RATE_HZ
 from .training import Batches, LossWeights, run_phase
 
 __all__ = ["TrainingConfig", "PAPER_SAMPLE_RATE_HZ", "rescale_sample_counts", "run_config", "Task", "MethodResult",
            "TrialSeeds", "SharedModels", "train_base", "train_naive", "run_method", "rmse_deg", "evaluate",
            "random_init_rmse"]
 
-#: The rate the paper's sample counts refer to (the authors' rig samples at about 30 Hz).
-PAPER_SAMPLE_RATE_HZ = 30.0
 #: The settings counted in samples, which stand for durations: at 30 Hz a 128-sample sequence is
 #: 4.3 s (about one pulse of the programme), 1600 samples 53 s, 200 samples one 6.7 s cycle.
 _DURATION_FIELDS = ("batch_size", "max_samples", "buffer_samples", "gate_window_samples")

@@ -42,7 +42,7 @@ import numpy as np
 import pandas as pd
 
 __all__ = [
-    "COLUMNS", "AUTHOR_COLUMNS", "UNITS", "StudyFormatError", "StudyMeta", "Study",
+    "COLUMNS", "AUTHOR_COLUMNS", "UNITS", "PAPER_SAMPLE_RATE_HZ", "StudyFormatError", "StudyMeta", "Study",
     "read_experiment", "write_experiment", "format_row", "load_study", "write_study", "write_meta",
 ]
 
@@ -64,6 +64,10 @@ AUTHOR_COLUMNS = (
 UNITS = {"time_s": "s", "pressure_bar": "bar", "integrated_voltage_vs": "V*s",
          "voltage_v": "V", "angle_deg": "deg", "angle_extra_deg": "deg",
          "pressure_extra_bar": "bar"}
+
+#: The rate the paper's sample counts refer to (the authors' rig samples at about 30 Hz): its
+#: sequence lengths, buffers and windows, and the shape targets of its figures, count samples at it.
+PAPER_SAMPLE_RATE_HZ = 30.0
 
 #: Largest magnitude accepted in a column (time may be an absolute clock, up to 1e12 s).
 MAX_ABS_VALUE = 1e6
@@ -111,7 +115,7 @@ class StudyMeta:
 
     experiments: list[str]
     base: str | None = None
-    sample_rate_hz: float = 30.0
+    sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ
     source: str = "recorded"
     name: str = "study"
     units: dict = field(default_factory=lambda: dict(UNITS))

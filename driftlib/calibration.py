@@ -14,8 +14,11 @@ Durations are counted in samples *at the paper's 30 Hz*
 targets are read in ("rise about 55 samples"): a recording at another rate
 is analysed at its own rate (the pulse-finding distances scaled to it) and
 its rise, fall, rest, period and lead converted, so that a 90 Hz recording
-of the same finger gives the same numbers. Its rate is ``sample_rate_hz``
-where given, else read from its ``time_s`` column (:func:`sample_rate_hz_of`).
+of the same finger gives the same numbers. The rate is the study's nominal
+``sample_rate_hz`` (default 30 Hz); where a recording's ``time_s`` clock
+says otherwise by more than 5 %, a warning says so (:func:`clock_rate_hz`).
+The clock itself is not used: it jitters (the twin's reads 29.99 Hz), and
+counts that sit on a band's edge would move across it.
 
 Example
 -------
@@ -27,6 +30,7 @@ True
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,7 +42,7 @@ from .hysteresis import loop_area_v_deg, split_cycles
 from .study import PAPER_SAMPLE_RATE_HZ
 
 __all__ = ["PUBLISHED", "ACCEPTED", "PUBLISHED_NAIVE", "recording_statistics", "study_statistics",
-           "reference_statistics", "comparison_table", "out_of_range", "naive_reading", "sample_rate_hz_of",
+           "reference_statistics", "comparison_table", "out_of_range", "naive_reading", "clock_rate_hz",
            "ShapeTarget", "SHAPE_TARGETS", "pulse_shapes", "shape_statistics", "restart_spread",
            "shape_summary", "shape_table", "shape_misses", "SPREAD_TARGETS", "shape_target_rates"]
 
@@ -91,25 +95,32 @@ def naive_reading(truth_deg, pred_deg, sample_rate_hz: float = PAPER_SAMPLE_RATE
 MIN_PULSE_SPACING_S = 2.0
 
 
-def sample_rate_hz_of(frame: pd.DataFrame, sample_rate_hz: float | None = None) -> float:
-    """A recording's sample rate: ``sample_rate_hz`` if given, else one over the median step of its
-    ``time_s`` column, else the paper's 30 Hz (a frame without a clock).
+#: A recording whose clock differs from the rate it is analysed at by more than this is warned about.
+RATE_MISMATCH = 0.05
 
-    >>> sample_rate_hz_of(pd.DataFrame({"time_s": np.arange(10) / 90.0}))
+
+def clock_rate_hz(frame: pd.DataFrame) -> float | None:
+    """One over the median step of a recording's ``time_s`` column (None without a clock that advances).
+
+    >>> round(clock_rate_hz(pd.DataFrame({"time_s": np.arange(10) / 90.0})), 6)
     90.0
-    >>> sample_rate_hz_of(pd.DataFrame({"angle_deg": [0.0, 1.0]}))
-    30.0
     """
-    if sample_rate_hz is None:
-        if "time_s" not in frame or len(frame) < 2:
-            return PAPER_SAMPLE_RATE_HZ
-        step_s = float(np.median(np.diff(frame["time_s"].to_numpy(float))))
-        if not step_s > 0:
-            raise ValueError(f"time_s does not increase (median step {step_s} s): the sample rate cannot be "
-                             "read from it; pass sample_rate_hz")
-        return round(1.0 / step_s, 6)
-    if not sample_rate_hz > 0:
+    if "time_s" not in frame or len(frame) < 2:
+        return None
+    step_s = float(np.median(np.diff(frame["time_s"].to_numpy(float))))
+    return 1.0 / step_s if step_s > 0 else None
+
+
+def _analysis_rate_hz(frame: pd.DataFrame, sample_rate_hz: float) -> float:
+    """``sample_rate_hz``, checked, with a warning where the recording's clock disagrees with it."""
+    if isinstance(sample_rate_hz, bool) or not isinstance(sample_rate_hz, (int, float, np.floating)) \
+            or not sample_rate_hz > 0:
         raise ValueError(f"sample_rate_hz must be a positive number, got {sample_rate_hz!r}")
+    clock = clock_rate_hz(frame)
+    if clock is not None and abs(clock / sample_rate_hz - 1.0) > RATE_MISMATCH:
+        warnings.warn(f"the recording's time_s says {clock:.4g} Hz, but it is analysed at {sample_rate_hz:g} Hz: "
+                      "pass the study's sample_rate_hz, or its durations in samples are off by the ratio",
+                      stacklevel=3)
     return float(sample_rate_hz)
 
 
@@ -123,11 +134,11 @@ def _pulse_peaks(angle_deg: np.ndarray, sample_rate_hz: float = PAPER_SAMPLE_RAT
     return peaks
 
 
-def recording_statistics(frame: pd.DataFrame, sample_rate_hz: float | None = None) -> dict:
-    """Statistics of one recording that the published figures let us compare (rate: :func:`sample_rate_hz_of`)."""
+def recording_statistics(frame: pd.DataFrame, sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> dict:
+    """Statistics of one recording that the published figures let us compare."""
     v = frame["voltage_v"].to_numpy()
     a = frame["angle_deg"].to_numpy()
-    peaks = _pulse_peaks(a, sample_rate_hz_of(frame, sample_rate_hz))
+    peaks = _pulse_peaks(a, _analysis_rate_hz(frame, sample_rate_hz))
     troughs = [a[s:e].min() for s, e in zip(peaks[:-1], peaks[1:])]
     steps = np.diff(np.unique(v))
     return {
@@ -144,7 +155,7 @@ def recording_statistics(frame: pd.DataFrame, sample_rate_hz: float | None = Non
     }
 
 
-def study_statistics(recordings: dict[str, pd.DataFrame], sample_rate_hz: float | None = None) -> pd.DataFrame:
+def study_statistics(recordings: dict[str, pd.DataFrame], sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> pd.DataFrame:
     """One row of :func:`recording_statistics` per experiment, plus the base flag."""
     table = pd.DataFrame([{"experiment": e, **recording_statistics(df, sample_rate_hz)}
                           for e, df in recordings.items()])
@@ -214,7 +225,7 @@ def _crossing(x: np.ndarray, y: np.ndarray, level: float, rising: bool) -> float
     return float(y[i - 1] + w * (y[i] - y[i - 1]))
 
 
-def pulse_shapes(frame: pd.DataFrame, sample_rate_hz: float | None = None) -> pd.DataFrame:
+def pulse_shapes(frame: pd.DataFrame, sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> pd.DataFrame:
     """One row per complete angle pulse: its timing, voltage peak and loop widths.
 
     A pulse runs from one angle minimum to the next (as in the hysteresis
@@ -244,9 +255,12 @@ def pulse_shapes(frame: pd.DataFrame, sample_rate_hz: float | None = None) -> pd
     >>> bool((shapes.width_50 > 0).all())
     True
     """
+    return _pulse_shapes(frame, _analysis_rate_hz(frame, sample_rate_hz))
+
+
+def _pulse_shapes(frame: pd.DataFrame, rate_hz: float) -> pd.DataFrame:
     v = frame["voltage_v"].to_numpy(float)
     a = frame["angle_deg"].to_numpy(float)
-    rate_hz = sample_rate_hz_of(frame, sample_rate_hz)
     per_paper_sample = PAPER_SAMPLE_RATE_HZ / rate_hz  # this recording's samples -> samples at 30 Hz
     cycles = split_cycles(a, min_prominence_deg=4.0, min_distance_samples=_samples_at(rate_hz, MIN_PULSE_SPACING_S))
     rows = []
@@ -306,7 +320,7 @@ def _lead_by_xcorr(v: np.ndarray, a: np.ndarray, max_lag: int) -> int:
     return int(lags[int(np.argmax(corr))])
 
 
-def shape_statistics(frame: pd.DataFrame, sample_rate_hz: float | None = None) -> dict:
+def shape_statistics(frame: pd.DataFrame, sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> dict:
     """The shape statistics of one recording (medians over its pulses; durations in samples at 30 Hz).
 
     ``slope_below_mv_per_deg`` / ``slope_above_mv_per_deg`` are the slopes of
@@ -317,9 +331,9 @@ def shape_statistics(frame: pd.DataFrame, sample_rate_hz: float | None = None) -
     """
     v = frame["voltage_v"].to_numpy(float)
     a = frame["angle_deg"].to_numpy(float)
-    rate_hz = sample_rate_hz_of(frame, sample_rate_hz)
+    rate_hz = _analysis_rate_hz(frame, sample_rate_hz)
     per_paper_sample = PAPER_SAMPLE_RATE_HZ / rate_hz
-    shapes = pulse_shapes(frame, rate_hz)
+    shapes = _pulse_shapes(frame, rate_hz)
     peaks_all = split_cycles(a, min_prominence_deg=4.0, min_distance_samples=_samples_at(rate_hz, MIN_PULSE_SPACING_S))
     peak_idx = np.array([s + int(np.argmax(a[s:e])) for s, e in peaks_all])
     peak_v = np.array([v[s:e].max() for s, e in peaks_all])
@@ -407,7 +421,7 @@ SHAPE_TARGETS = (
 
 
 def shape_summary(recordings: dict[str, pd.DataFrame], base: str | None = None,
-                  sample_rate_hz: float | None = None) -> dict:
+                  sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> dict:
     """The study-level numbers of :data:`SHAPE_TARGETS` for any study, twin or recorded.
 
     Per-recording statistics are summarised by their median over the
@@ -415,8 +429,7 @@ def shape_summary(recordings: dict[str, pd.DataFrame], base: str | None = None,
     period, quartile and loop area), the deepest minimum, or a count
     ("shallow": never below -0.006 V; first quartile >= 0). ``base`` is the
     base experiment, whose resting angle is reported on its own. Durations
-    are in samples at 30 Hz whatever the study's rate (``sample_rate_hz``,
-    else each recording's ``time_s``; :func:`sample_rate_hz_of`).
+    are in samples at 30 Hz whatever the study's ``sample_rate_hz``.
     """
     rows = {e: {**shape_statistics(df, sample_rate_hz), **recording_statistics(df, sample_rate_hz)}
             for e, df in recordings.items()}
@@ -442,7 +455,7 @@ def shape_summary(recordings: dict[str, pd.DataFrame], base: str | None = None,
 
 
 def shape_table(recordings: dict[str, pd.DataFrame], base: str | None = None,
-                sample_rate_hz: float | None = None) -> pd.DataFrame:
+                sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> pd.DataFrame:
     """:func:`shape_summary` beside the published value and the accepted band, one row per target.
 
     Example
@@ -459,7 +472,7 @@ def shape_table(recordings: dict[str, pd.DataFrame], base: str | None = None,
 
 
 def shape_misses(recordings: dict[str, pd.DataFrame], base: str | None = None,
-                 sample_rate_hz: float | None = None) -> list[str]:
+                 sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> list[str]:
     """Every shape target a study misses, in words (empty when all are met)."""
     table = shape_table(recordings, base, sample_rate_hz)
     return [f"{r.statistic} = {r.study:.4g}, accepted [{r.accepted_low}, {r.accepted_high}] (published {r.published})"

@@ -84,19 +84,18 @@ def test_shape_durations_are_counted_at_30_hz_whatever_the_rate():
     config = TwinConfig(n_experiments=3)
     meta, at_30_hz, _ = simulate_study(config, seed=11)
     _, at_90_hz, _ = simulate_study(with_sample_rate(config, 90.0), seed=11)
-    slow, fast = calibration.shape_summary(at_30_hz, meta.base), calibration.shape_summary(at_90_hz, meta.base)
+    slow = calibration.shape_summary(at_30_hz, meta.base)
+    fast = calibration.shape_summary(at_90_hz, meta.base, sample_rate_hz=90.0)
     for key in ("rise_samples", "fall_samples", "rest_samples", "period_samples_low", "period_samples_high",
                 "lead_xcorr_samples", "lead_at_peak_samples"):
         assert fast[key] == pytest.approx(slow[key], rel=0.15), key
-    # The rate comes from time_s (the twin's clock jitters: 89.86 Hz here); without a clock it must be
-    # given, else 30 Hz is assumed.
+    # Analysed at 30 Hz, a 90 Hz recording's counts are three times as large, and its clock says so.
     frame = at_90_hz["0"]
-    rate_hz = calibration.sample_rate_hz_of(frame)
-    assert rate_hz == pytest.approx(90.0, rel=0.01)
-    clockless = frame.drop(columns="time_s")
-    assert pd.Series(calibration.shape_statistics(clockless, rate_hz)).equals(pd.Series(calibration.shape_statistics(frame)))
-    raw = calibration.shape_statistics(clockless)["rise_samples"]
+    with pytest.warns(UserWarning, match=r"time_s says 89\.\d+ Hz, but it is analysed at 30 Hz"):
+        raw = calibration.shape_statistics(frame)["rise_samples"]
     assert raw == pytest.approx(3 * calibration.shape_statistics(at_30_hz["0"])["rise_samples"], rel=0.15)
+    with pytest.raises(ValueError, match="sample_rate_hz must be a positive number, got 0"):
+        calibration.pulse_shapes(frame, 0)
 
 
 def test_the_old_saturating_wire_misses_the_slope_target():

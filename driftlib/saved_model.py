@@ -227,6 +227,7 @@ def load_model(path: str | Path, input_channels: int | None = None) -> SavedMode
                                f"the data has {input_channels}")
     training = dict(meta["training"])
     training["loss"] = LossWeights(**training["loss"])
+    training.setdefault("sample_rate_hz", float(meta["sample_rate_hz"]))  # saved before the config kept its rate
     config = TrainingConfig(**training)
     net = DriftNet(len(columns))
     try:

@@ -50,13 +50,17 @@ __all__ = ["TrainingConfig", "PAPER_SAMPLE_RATE_HZ", "rescale_sample_counts", "r
 _DURATION_FIELDS = ("batch_size", "max_samples", "buffer_samples", "gate_window_samples")
 
 
+def _checked_rate_hz(sample_rate_hz, name: str = "sample_rate_hz") -> float:
+    if isinstance(sample_rate_hz, bool) or not isinstance(sample_rate_hz, (int, float, np.floating)) \
+            or not math.isfinite(sample_rate_hz) or sample_rate_hz <= 0:
+        raise ValueError(f"{name} must be a positive number, got {sample_rate_hz!r}")
+    return float(sample_rate_hz)
+
+
 def rescale_sample_counts(config, names, sample_rate_hz: float):
     """A copy of the dataclass ``config`` whose fields ``names``, sample counts at 30 Hz, span the same
     durations at ``sample_rate_hz`` (rounded, at least 1)."""
-    if isinstance(sample_rate_hz, bool) or not isinstance(sample_rate_hz, (int, float, np.floating)) \
-            or not math.isfinite(sample_rate_hz) or sample_rate_hz <= 0:
-        raise ValueError(f"sample_rate_hz must be a positive number, got {sample_rate_hz!r}")
-    scale = float(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ
+    scale = _checked_rate_hz(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ
     return replace(config, **{name: max(1, int(round(getattr(config, name) * scale))) for name in names})
 
 
@@ -82,6 +86,7 @@ class TrainingConfig:
     gate_window_samples: int = 200     # the first cycle of a signal, compared by the gate
     variant: str = "paper"             # "paper" or "authors" (see driftlib.methods.paper)
     engine: str = "fast"               # "fast" or "plain" (same results, see driftlib.training)
+    sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ  # the rate the counts above are at (set by at_sample_rate)
 
     def __post_init__(self):
         for name, low in _INT_FIELDS.items():
@@ -94,6 +99,7 @@ class TrainingConfig:
                     or (name == "lr" and value == 0):
                 rule = "> 0" if name == "lr" else ">= 0"
                 raise ValueError(f"TrainingConfig.{name} must be a finite number {rule}, got {value!r}")
+        _checked_rate_hz(self.sample_rate_hz, "TrainingConfig.sample_rate_hz")
         if self.static_epochs > self.adapt_epochs:
             raise ValueError(f"TrainingConfig.static_epochs ({self.static_epochs}) must not exceed "
                              f"adapt_epochs ({self.adapt_epochs})")
@@ -107,7 +113,7 @@ class TrainingConfig:
         return replace(self, base_epochs=4, baseline_epochs=4, adapt_epochs=6, static_epochs=2)
 
     def at_sample_rate(self, sample_rate_hz: float) -> "TrainingConfig":
-        """A copy whose sample counts span at ``sample_rate_hz`` what this config's span at 30 Hz.
+        """A copy whose sample counts span at ``sample_rate_hz`` what this config's span at its own rate.
 
         The paper's counts (sequence, labelled samples, replay buffer, gate
         window) are durations of a 30 Hz recording. Taken as they are at
@@ -121,7 +127,17 @@ class TrainingConfig:
         >>> TrainingConfig().at_sample_rate(30.0) == TrainingConfig()
         True
         """
-        return rescale_sample_counts(self, _DURATION_FIELDS, sample_rate_hz)
+        rate_hz = _checked_rate_hz(sample_rate_hz)
+        scaled = rescale_sample_counts(self, _DURATION_FIELDS, rate_hz * PAPER_SAMPLE_RATE_HZ / self.sample_rate_hz)
+        return replace(scaled, sample_rate_hz=rate_hz)
+
+    def samples(self, samples_at_30_hz: int) -> int:
+        """A method's own sample count, set for a 30 Hz recording, as the same duration at this config's rate.
+
+        >>> TrainingConfig().at_sample_rate(90.0).samples(200)  # one 6.7 s cycle
+        600
+        """
+        return max(1, int(round(samples_at_30_hz * self.sample_rate_hz / PAPER_SAMPLE_RATE_HZ)))
 
     def with_epochs(self, **epochs) -> "TrainingConfig":
         """A copy with some epoch counts changed (``None`` keeps a count)."""

@@ -96,6 +96,15 @@ def test_sample_counts_keep_their_durations_at_another_sample_rate(tmp_path):
     config = strategies.run_config(study)
     assert (config.batch_size, config.max_samples) == (384, 4800)
     assert len(Task.from_study(study, config.max_samples)[0].train_angle_deg) == 2400
+    # The config keeps its rate: rescaled again it goes back, and a method's own counts (linear
+    # recalibration's one cycle of labels) scale with it.
+    assert config.sample_rate_hz == 90.0 and config.at_sample_rate(30.0) == paper
+    assert (paper.samples(200), config.samples(200)) == (200, 600)
+    tasks = Task.from_study(study, config.max_samples)
+    labelled = strategies.run_method("linear_recal", tasks, config.smoke(), seed=0).labelled[1:]
+    assert labelled == [600] * (len(tasks) - 1) == [get_method("linear_recal").labelled_samples_per_session(config)] * 2
+    with pytest.raises(ValueError, match="TrainingConfig.sample_rate_hz must be a positive number"):
+        replace(paper, sample_rate_hz=0)
 
 
 def test_baseline_is_never_trained_after_task_0(tasks):

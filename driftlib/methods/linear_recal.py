@@ -24,7 +24,9 @@ class LinearRecalibration(Method):
     training recording fit (a, b) by least squares against the naive
     model's reading; the map replaces the previous session's (one model
     serves every session, as for the paper's methods). Labels:
-    ``calibration_samples`` per new session (200: one cycle).
+    ``calibration_samples`` per new session (200: one 6.7 s cycle), counted
+    at 30 Hz: at another rate the same duration
+    (:meth:`~driftlib.strategies.TrainingConfig.samples`; 600 at 90 Hz).
     """
 
     calibration_samples: int = 200
@@ -38,12 +40,12 @@ class LinearRecalibration(Method):
                              f"got {self.calibration_samples!r}")
 
     def labelled_samples_per_session(self, config):
-        return min(self.calibration_samples, config.max_samples)
+        return min(config.samples(self.calibration_samples), config.max_samples)
 
     def run(self, tasks, config, shared, progress):
         naive = shared.naive()
         readings = [predict(naive, t.test_voltage_v) for t in tasks]
-        n, k = len(tasks), self.calibration_samples
+        n, k = len(tasks), config.samples(self.calibration_samples)
         matrix = np.zeros((n, n))
         gain, offset = 1.0, 0.0
         seconds, labelled = [shared.seconds["naive"]], [len(tasks[0].train_angle_deg)]

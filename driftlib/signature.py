@@ -95,8 +95,11 @@ class SignatureConfig:
 
     ``prominence`` is a fraction of a channel's range; ``offset_weight`` and
     ``period_weight`` scale the resting-level difference (in the input's
-    unit) and the period difference (per 100 samples) against the
-    peak-level distance (in the input's unit). Chosen on the twin's
+    unit) and the period difference (per ``period_unit_samples``) against
+    the peak-level distance (in the input's unit). The two counts in
+    samples (``min_pulse_samples``, ``period_unit_samples``) are set for a
+    30 Hz recording (1 s and 3.3 s); :meth:`at_sample_rate` gives them at
+    another rate. Chosen on the twin's
     development seeds by splitting training recordings in halves (see
     ``driftlib.validation``), never on test recordings.
 
@@ -118,11 +121,27 @@ class SignatureConfig:
 
     prominence: float = 0.1
     min_pulse_samples: int = 30
+    period_unit_samples: int = 100
     rest_percentile: float = 10.0
     offset_weight: float = 1.0
     period_weight: float = 0.2
     level_metric: str = "level_set"
     window_level_metric: str = "level_subset"
+
+    def at_sample_rate(self, sample_rate_hz: float) -> "SignatureConfig":
+        """A copy whose sample counts span at ``sample_rate_hz`` what they span at 30 Hz.
+
+        Without it, at 90 Hz pulses could be found 0.33 s apart and the
+        period term would weigh three times as much against the levels.
+
+        >>> SignatureConfig().at_sample_rate(90.0).min_pulse_samples
+        90
+        >>> SignatureConfig().at_sample_rate(30.0) == SignatureConfig()
+        True
+        """
+        from .strategies import rescale_sample_counts
+
+        return rescale_sample_counts(self, ("min_pulse_samples", "period_unit_samples"), sample_rate_hz)
 
     def __post_init__(self):
         for name in ("level_metric", "window_level_metric"):
@@ -177,7 +196,7 @@ def distance(a: Signature, b: Signature, config: SignatureConfig = SignatureConf
             d += float(np.max(la if len(la) else lb))
     d += config.offset_weight * float(np.abs(a.rest - b.rest).sum())
     if np.isfinite(a.period_samples) and np.isfinite(b.period_samples):
-        d += config.period_weight * abs(a.period_samples - b.period_samples) / 100.0
+        d += config.period_weight * abs(a.period_samples - b.period_samples) / config.period_unit_samples
     return d
 
 

@@ -33,6 +33,34 @@ def test_the_signature_finds_the_session_of_most_default_test_recordings():
     assert right >= 7
 
 
+def test_the_signature_keeps_its_durations_at_another_sample_rate(tmp_path, monkeypatch):
+    """Two sessions whose pulse periods differ are as far apart at 90 Hz as at 30 Hz, and driftlib routes so."""
+    def pulses(rate_hz, period_s, levels=(0.1, 0.2, 0.4)):
+        t_s = np.arange(int(53 * rate_hz)) / rate_hz
+        phase, n = (t_s % period_s) / period_s, np.floor(t_s / period_s).astype(int)
+        return np.interp(phase, [0, 0.45, 0.75, 1], [0, 1, 0, 0]) * np.take(levels, n % len(levels))
+
+    at_30, at_90 = sig.SignatureConfig(), sig.SignatureConfig().at_sample_rate(90.0)
+    assert (at_90.min_pulse_samples, at_90.period_unit_samples) == (90, 300)
+    assert sig.SignatureConfig().at_sample_rate(30.0) == at_30
+    d_30 = sig.distance(sig.signature(pulses(30, 4.7), at_30), sig.signature(pulses(30, 6.7), at_30), at_30)
+    d_90 = sig.distance(sig.signature(pulses(90, 4.7), at_90), sig.signature(pulses(90, 6.7), at_90), at_90)
+    unscaled = sig.distance(sig.signature(pulses(90, 4.7)), sig.signature(pulses(90, 6.7)))
+    assert d_90 == pytest.approx(d_30, rel=0.02) and unscaled > 2.5 * d_30
+    # driftlib's router, trained on a 90 Hz study, measures every signature at 90 Hz.
+    from driftlib.methods import routed
+    from driftlib.strategies import run_config, run_method
+    from driftlib.twin import SCENARIOS, simulate_study, with_sample_rate
+
+    simulate_study(with_sample_rate(SCENARIOS["small"], 90.0), seed=3, out=tmp_path)
+    study = load_study(tmp_path)
+    config = run_config(study, smoke=True)
+    seen = []
+    monkeypatch.setattr(routed, "signature", lambda v, c: seen.append(c.min_pulse_samples) or sig.signature(v, c))
+    run_method("driftlib", Task.from_study(study, config.max_samples), config, seed=0)
+    assert seen and set(seen) == {90}
+
+
 def test_the_level_set_distance_ignores_how_often_a_level_recurs():
     once, thrice = np.array([0.1, 0.2, 0.3, 0.4]), np.array([0.1, 0.1, 0.1, 0.2, 0.3, 0.4, 0.4])
     assert sig.level_set_distance(once, thrice) == 0.0

@@ -79,7 +79,7 @@ class RoutedExperts(Method):
     layers: str = "all"         # what an expert trains: "all" or "dynamic" (TL's part)
     label_free: bool = False    # no expert for a new session; read re-zeroed by its nearest labelled one
     rest_quantile: float = 0.1  # label-free: the fraction of a recording read as being at rest (as rezero)
-    signature_config: SignatureConfig = field(default_factory=SignatureConfig)
+    signature_config: SignatureConfig = field(default_factory=SignatureConfig)  # its counts at 30 Hz
     label: str = "driftlib (routed experts)"
     color: str = "black"
     source: str = "this project; expert gate after Aljundi et al. 2017"
@@ -92,6 +92,10 @@ class RoutedExperts(Method):
             raise ValueError(f"RoutedExperts.layers must be 'dynamic' or 'all', got {self.layers!r}")
         if not 0 < self.rest_quantile < 1:
             raise ValueError(f"RoutedExperts.rest_quantile must be in ]0, 1[, got {self.rest_quantile!r}")
+
+    def _signatures_at(self, config) -> SignatureConfig:
+        """The signature's settings at the rate of ``config`` (a TrainingConfig), whose counts are set for 30 Hz."""
+        return self.signature_config.at_sample_rate(config.sample_rate_hz)
 
     def _train_expert(self, start, task, config, losses, t):
         net = copy.deepcopy(start)
@@ -111,7 +115,8 @@ class RoutedExperts(Method):
         base, naive = shared.base(), shared.naive()
         losses = list(shared.losses["base"]) + list(shared.losses["naive"])
         experts = {0: naive if self.naive_base else base}
-        signatures = {0: signature(tasks[0].train_voltage_v, self.signature_config)}
+        sig_config = self._signatures_at(config)
+        signatures = {0: signature(tasks[0].train_voltage_v, sig_config)}
         seconds = [shared.seconds["base"] + shared.seconds["naive"]]
         if self.label_free:  # no labels after the base: the base session's expert is the only one
             return experts, signatures, losses, seconds
@@ -120,23 +125,22 @@ class RoutedExperts(Method):
             if not self.experts:
                 origin = experts[t - 1]
             elif self.warm_start:
-                origin = experts[route(signature(tasks[t].train_voltage_v, self.signature_config),
-                                       signatures, self.signature_config)]
+                origin = experts[route(signature(tasks[t].train_voltage_v, sig_config), signatures, sig_config)]
             else:
                 origin = base
             experts[t] = self._train_expert(origin, tasks[t], config, losses, t)
-            signatures[t] = signature(tasks[t].train_voltage_v, self.signature_config)
+            signatures[t] = signature(tasks[t].train_voltage_v, sig_config)
             seconds.append(time.perf_counter() - start)
         return experts, signatures, losses, seconds
 
-    def _reader(self, signatures, t: int, voltage_v) -> int:
+    def _reader(self, signatures, t: int, voltage_v, sig_config: SignatureConfig) -> int:
         """Which expert reads a recording after task ``t``."""
         if self.label_free:
             t = max(signatures)  # the latest labelled session (the base, in the benchmark's protocol)
         if not (self.experts and self.routing):
             return t
         known = {k: signatures[k] for k in range(t + 1)}
-        return route(signature(voltage_v, self.signature_config), known, self.signature_config)
+        return route(signature(voltage_v, sig_config), known, sig_config)
 
     def _read(self, experts, k, tasks, voltage_v):
         """Expert ``k``'s reading of a recording; label-free, re-zeroed against session ``k``'s rest."""
@@ -157,11 +161,12 @@ class RoutedExperts(Method):
         n = len(tasks)
         matrix = np.zeros((n, n))
         routes = []
+        sig_config = self._signatures_at(config)
         for t in range(n):
             row, predictions, read_seconds = [], [], []
             for task in tasks:
                 start = time.perf_counter()
-                row.append(self._reader(signatures, t, task.test_voltage_v))
+                row.append(self._reader(signatures, t, task.test_voltage_v, sig_config))
                 predictions.append(self._read(experts, row[-1], tasks, task.test_voltage_v))
                 read_seconds.append(time.perf_counter() - start)
             routes.append(row)
@@ -205,8 +210,9 @@ class RoutedExperts(Method):
 
     def _route_saved(self, model, experts, voltage_v, partial: bool = False) -> int:
         """The saved session with an expert whose training recording's signature is nearest ``voltage_v``'s."""
-        known = {k: signature(model.sessions[k].train_voltage_v, self.signature_config) for k in experts}
-        return route(signature(voltage_v, self.signature_config), known, self.signature_config, partial)
+        sig_config = self._signatures_at(model.config)
+        known = {k: signature(model.sessions[k].train_voltage_v, sig_config) for k in experts}
+        return route(signature(voltage_v, sig_config), known, sig_config, partial)
 
     @property
     def can_learn_saved(self) -> bool:

@@ -39,7 +39,7 @@ import pandas as pd
 from scipy.signal import find_peaks
 
 from .hysteresis import loop_area_v_deg, split_cycles
-from .study import PAPER_SAMPLE_RATE_HZ
+from .study import PAPER_SAMPLE_RATE_HZ, checked_sample_rate_hz
 
 __all__ = ["PUBLISHED", "ACCEPTED", "PUBLISHED_NAIVE", "recording_statistics", "study_statistics",
            "reference_statistics", "comparison_table", "out_of_range", "naive_reading", "clock_rate_hz",
@@ -113,15 +113,13 @@ def clock_rate_hz(frame: pd.DataFrame) -> float | None:
 
 def _analysis_rate_hz(frame: pd.DataFrame, sample_rate_hz: float) -> float:
     """``sample_rate_hz``, checked, with a warning where the recording's clock disagrees with it."""
-    if isinstance(sample_rate_hz, bool) or not isinstance(sample_rate_hz, (int, float, np.floating)) \
-            or not sample_rate_hz > 0:
-        raise ValueError(f"sample_rate_hz must be a positive number, got {sample_rate_hz!r}")
+    sample_rate_hz = checked_sample_rate_hz(sample_rate_hz)
     clock = clock_rate_hz(frame)
     if clock is not None and abs(clock / sample_rate_hz - 1.0) > RATE_MISMATCH:
         warnings.warn(f"the recording's time_s says {clock:.4g} Hz, but it is analysed at {sample_rate_hz:g} Hz: "
                       "pass the study's sample_rate_hz, or its durations in samples are off by the ratio",
                       stacklevel=3)
-    return float(sample_rate_hz)
+    return sample_rate_hz
 
 
 def _samples_at(rate_hz: float, seconds: float) -> int:

@@ -309,7 +309,7 @@ class LiveConfig:
         >>> LiveConfig().at_sample_rate(60.0).route_window_samples
         1200
         """
-        from .strategies import rescale_sample_counts
+        from .study import rescale_sample_counts
 
         counts = ("gate_window_samples", "gate_check_every_samples", "route_window_samples", "route_min_samples")
         return rescale_sample_counts(self, counts, sample_rate_hz)

@@ -47,6 +47,8 @@ import numpy as np
 from scipy.signal import find_peaks
 from scipy.stats import wasserstein_distance
 
+from .study import rescale_sample_counts
+
 __all__ = ["SignatureConfig", "Signature", "signature", "distance", "level_set_distance", "level_subset_distance",
            "route"]
 
@@ -139,8 +141,6 @@ class SignatureConfig:
         >>> SignatureConfig().at_sample_rate(30.0) == SignatureConfig()
         True
         """
-        from .strategies import rescale_sample_counts
-
         return rescale_sample_counts(self, ("min_pulse_samples", "period_unit_samples"), sample_rate_hz)
 
     def __post_init__(self):

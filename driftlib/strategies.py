@@ -38,7 +38,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from .network import DriftNet, channels, predict
-from .study import PAPER_SAMPLE_RATE_HZ
+from .study import PAPER_SAMPLE_RATE_HZ, checked_sample_rate_hz, rescale_sample_counts
 from .training import Batches, LossWeights, run_phase
 
 __all__ = ["TrainingConfig", "PAPER_SAMPLE_RATE_HZ", "rescale_sample_counts", "run_config", "Task", "MethodResult",
@@ -48,22 +48,6 @@ __all__ = ["TrainingConfig", "PAPER_SAMPLE_RATE_HZ", "rescale_sample_counts", "r
 #: The settings counted in samples, which stand for durations: at 30 Hz a 128-sample sequence is
 #: 4.3 s (about one pulse of the programme), 1600 samples 53 s, 200 samples one 6.7 s cycle.
 _DURATION_FIELDS = ("batch_size", "max_samples", "buffer_samples", "gate_window_samples")
-
-
-def _checked_rate_hz(sample_rate_hz, name: str = "sample_rate_hz") -> float:
-    if isinstance(sample_rate_hz, bool) or not isinstance(sample_rate_hz, (int, float, np.floating)) \
-            or not math.isfinite(sample_rate_hz) or sample_rate_hz <= 0:
-        raise ValueError(f"{name} must be a positive number, got {sample_rate_hz!r}")
-    return float(sample_rate_hz)
-
-
-def rescale_sample_counts(config, names, sample_rate_hz: float):
-    """A copy of the dataclass ``config`` whose fields ``names``, sample counts at 30 Hz, span the same
-    durations at ``sample_rate_hz`` (rounded, at least 1)."""
-    scale = _checked_rate_hz(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ
-    return replace(config, **{name: max(1, int(round(getattr(config, name) * scale))) for name in names})
-
-
 _INT_FIELDS = {"batch_size": 1, "max_samples": 1, "base_epochs": 0, "baseline_epochs": 0,
                "adapt_epochs": 0, "static_epochs": 0, "buffer_samples": 1, "gate_window_samples": 1}
 
@@ -99,7 +83,7 @@ class TrainingConfig:
                     or (name == "lr" and value == 0):
                 rule = "> 0" if name == "lr" else ">= 0"
                 raise ValueError(f"TrainingConfig.{name} must be a finite number {rule}, got {value!r}")
-        _checked_rate_hz(self.sample_rate_hz, "TrainingConfig.sample_rate_hz")
+        checked_sample_rate_hz(self.sample_rate_hz, "TrainingConfig.sample_rate_hz")
         if self.static_epochs > self.adapt_epochs:
             raise ValueError(f"TrainingConfig.static_epochs ({self.static_epochs}) must not exceed "
                              f"adapt_epochs ({self.adapt_epochs})")
@@ -127,7 +111,7 @@ class TrainingConfig:
         >>> TrainingConfig().at_sample_rate(30.0) == TrainingConfig()
         True
         """
-        rate_hz = _checked_rate_hz(sample_rate_hz)
+        rate_hz = checked_sample_rate_hz(sample_rate_hz)
         scaled = rescale_sample_counts(self, _DURATION_FIELDS, rate_hz * PAPER_SAMPLE_RATE_HZ / self.sample_rate_hz)
         return replace(scaled, sample_rate_hz=rate_hz)
 

@@ -35,14 +35,14 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 __all__ = [
-    "COLUMNS", "AUTHOR_COLUMNS", "UNITS", "PAPER_SAMPLE_RATE_HZ", "StudyFormatError", "StudyMeta", "Study",
+    "COLUMNS", "AUTHOR_COLUMNS", "UNITS", "PAPER_SAMPLE_RATE_HZ", "checked_sample_rate_hz", "rescale_sample_counts", "StudyFormatError", "StudyMeta", "Study",
     "read_experiment", "write_experiment", "format_row", "load_study", "write_study", "write_meta",
 ]
 
@@ -68,6 +68,22 @@ UNITS = {"time_s": "s", "pressure_bar": "bar", "integrated_voltage_vs": "V*s",
 #: The rate the paper's sample counts refer to (the authors' rig samples at about 30 Hz): its
 #: sequence lengths, buffers and windows, and the shape targets of its figures, count samples at it.
 PAPER_SAMPLE_RATE_HZ = 30.0
+
+
+def checked_sample_rate_hz(sample_rate_hz, name: str = "sample_rate_hz") -> float:
+    """``sample_rate_hz`` as a float if it is a finite positive number (not a bool); else ValueError."""
+    if isinstance(sample_rate_hz, bool) or not isinstance(sample_rate_hz, (int, float, np.floating)) \
+            or not math.isfinite(sample_rate_hz) or sample_rate_hz <= 0:
+        raise ValueError(f"{name} must be a positive number, got {sample_rate_hz!r}")
+    return float(sample_rate_hz)
+
+
+def rescale_sample_counts(config, names, sample_rate_hz: float):
+    """A copy of the dataclass ``config`` whose fields ``names``, sample counts at 30 Hz, span the same
+    durations at ``sample_rate_hz`` (rounded, at least 1)."""
+    scale = checked_sample_rate_hz(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ
+    return replace(config, **{name: max(1, int(round(getattr(config, name) * scale))) for name in names})
+
 
 #: Largest magnitude accepted in a column (time may be an absolute clock, up to 1e12 s).
 MAX_ABS_VALUE = 1e6
@@ -167,8 +183,6 @@ class Study:
         >>> load_study(folder).without(["2"]).meta.experiments
         ['0', '1']
         """
-        from dataclasses import replace
-
         drop = {str(e) for e in experiments}
         unknown = drop - set(self.meta.experiments)
         if unknown:

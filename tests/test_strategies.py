@@ -107,6 +107,22 @@ def test_sample_counts_keep_their_durations_at_another_sample_rate(tmp_path):
         replace(paper, sample_rate_hz=0)
 
 
+def test_ot_maps_delay_window_keeps_its_duration_at_another_sample_rate(tmp_path, monkeypatch):
+    from driftlib.methods import ot_map
+    from driftlib.twin import SCENARIOS, simulate_study, with_sample_rate
+
+    method = get_method("ot_map")
+    assert method.for_config(TrainingConfig()) == method
+    simulate_study(with_sample_rate(SCENARIOS["small"], 90.0), seed=3, out=tmp_path)
+    study = load_study(tmp_path)
+    config = strategies.run_config(study, smoke=True)
+    windows = []
+    original = ot_map.delay_windows
+    monkeypatch.setattr(ot_map, "delay_windows", lambda v, n: windows.append(n) or original(v, n))
+    run_method("ot_map", Task.from_study(study, config.max_samples), config, seed=0)
+    assert set(windows) == {15}  # 5 samples at 30 Hz: 0.17 s
+
+
 def test_baseline_is_never_trained_after_task_0(tasks):
     res = run_method("baseline", tasks, TINY, seed=1)
     assert (res.rmse_matrix == res.rmse_matrix[0]).all()

@@ -16,7 +16,7 @@ name                      what                                      labels / ses
 ``finetune``              whole network per task (lower bound)      whole recording
 ``joint``                 all data so far (upper bound)             whole recording
 ``rezero``                rest-offset removal                       0
-``linear_recal``          gain/offset map on one cycle              200
+``linear_recal``          gain/offset map on one cycle              200 (at 30 Hz)
 ``ot_map``                optimal-transport input map (Kim 2020)    0
 ``ewc``                   elastic weight consolidation              whole recording
 ``driftlib``              routed experts, one per session           whole recording

@@ -167,6 +167,10 @@ class InputCorrection(Method):
     def labelled_samples_per_session(self, config):
         return 0
 
+    def for_config(self, config) -> "InputCorrection":
+        """This correction with its own sample counts (set for 30 Hz) at ``config``'s rate; itself if it has none."""
+        return self
+
     def reference(self, naive, base_task):
         """What the correction maps onto, from the base session's training recording."""
         raise NotImplementedError
@@ -177,12 +181,13 @@ class InputCorrection(Method):
 
     def run(self, tasks, config, shared, progress):
         naive = shared.naive()
-        reference = self.reference(naive, tasks[0])
+        correction = self.for_config(config)
+        reference = correction.reference(naive, tasks[0])
         seconds = [shared.seconds["naive"]]  # task 0: the naive model's training
         predictions, errors = [], []
         for j, task in enumerate(tasks):
             start = time.perf_counter()
-            pred = predict(naive, self.correct(naive, task.test_voltage_v, reference))
+            pred = predict(naive, correction.correct(naive, task.test_voltage_v, reference))
             if j > 0:  # a later task: the time to correct and read its recording
                 seconds.append(time.perf_counter() - start)
             predictions.append(pred)

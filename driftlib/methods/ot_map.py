@@ -1,7 +1,7 @@
 """``ot_map``: label-free optimal-transport mapping of the signal onto the base's."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import ot
@@ -31,7 +31,8 @@ class OTMap(InputCorrection):
     0 labelled samples per new session.
 
     window_samples : length of the time-delay windows (Kim et al. map windows,
-        which keeps the loading/unloading direction of a sample).
+        which keeps the loading/unloading direction of a sample), in samples
+        at 30 Hz (0.17 s); at another rate the same duration (:meth:`for_config`).
     """
 
     window_samples: int = 5
@@ -42,6 +43,10 @@ class OTMap(InputCorrection):
     def __post_init__(self):
         if not isinstance(self.window_samples, int) or self.window_samples < 1:
             raise ValueError(f"OTMap.window_samples must be an integer >= 1, got {self.window_samples!r}")
+
+    def for_config(self, config) -> "OTMap":
+        """The same window in seconds at ``config``'s rate (15 samples at 90 Hz)."""
+        return replace(self, window_samples=config.samples(self.window_samples))
 
     def reference(self, naive, base_task):
         return delay_windows(base_task.train_voltage_v, self.window_samples)

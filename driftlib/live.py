@@ -664,6 +664,8 @@ def evaluate_stream_gate(study, window_samples: int = 200, check_every_samples: 
     on their training recordings, as :class:`LiveSession` calibrates it.
     Then every learnt session's test recording is streamed (an alarm there
     is a false alarm) and so is h's (an alarm there is a detected restart).
+    The three counts are in samples at 30 Hz and taken at the study's rate
+    (at 90 Hz the window is 600 samples, the same 6.7 s).
 
     >>> from driftlib.twin import SCENARIOS, simulate_study
     >>> from driftlib.study import load_study
@@ -673,6 +675,10 @@ def evaluate_stream_gate(study, window_samples: int = 200, check_every_samples: 
     >>> sorted(evaluate_stream_gate(load_study(folder)))
     ['detected', 'false_alarms', 'held_out_sessions', 'learnt_recordings']
     """
+    from .study import samples_at_rate
+
+    window_samples, check_every_samples, max_samples = (samples_at_rate(n, study.meta.sample_rate_hz) for n in
+                                                        (window_samples, check_every_samples, max_samples))
     ids = study.tasks()
     false_alarms = streams = detected = 0
 

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from .network import DriftNet, channels, predict
-from .study import PAPER_SAMPLE_RATE_HZ, checked_sample_rate_hz, rescale_sample_counts
+from .study import PAPER_SAMPLE_RATE_HZ, checked_sample_rate_hz, rescale_sample_counts, samples_at_rate
 from .training import Batches, LossWeights, run_phase
 
 __all__ = ["TrainingConfig", "PAPER_SAMPLE_RATE_HZ", "rescale_sample_counts", "run_config", "Task", "MethodResult",
@@ -121,7 +121,7 @@ class TrainingConfig:
         >>> TrainingConfig().at_sample_rate(90.0).samples(200)  # one 6.7 s cycle
         600
         """
-        return max(1, int(round(samples_at_30_hz * self.sample_rate_hz / PAPER_SAMPLE_RATE_HZ)))
+        return samples_at_rate(samples_at_30_hz, self.sample_rate_hz)
 
     def with_epochs(self, **epochs) -> "TrainingConfig":
         """A copy with some epoch counts changed (``None`` keeps a count)."""

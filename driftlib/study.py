@@ -42,7 +42,7 @@ import numpy as np
 import pandas as pd
 
 __all__ = [
-    "COLUMNS", "AUTHOR_COLUMNS", "UNITS", "PAPER_SAMPLE_RATE_HZ", "checked_sample_rate_hz", "rescale_sample_counts", "StudyFormatError", "StudyMeta", "Study",
+    "COLUMNS", "AUTHOR_COLUMNS", "UNITS", "PAPER_SAMPLE_RATE_HZ", "checked_sample_rate_hz", "samples_at_rate", "rescale_sample_counts", "StudyFormatError", "StudyMeta", "Study",
     "read_experiment", "write_experiment", "format_row", "load_study", "write_study", "write_meta",
 ]
 
@@ -78,11 +78,19 @@ def checked_sample_rate_hz(sample_rate_hz, name: str = "sample_rate_hz") -> floa
     return float(sample_rate_hz)
 
 
+def samples_at_rate(samples_at_30_hz: int, sample_rate_hz: float) -> int:
+    """A count of samples at 30 Hz as the same duration at ``sample_rate_hz`` (rounded, at least 1).
+
+    >>> samples_at_rate(200, 90.0)  # one 6.7 s cycle
+    600
+    """
+    return max(1, int(round(samples_at_30_hz * checked_sample_rate_hz(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ)))
+
+
 def rescale_sample_counts(config, names, sample_rate_hz: float):
     """A copy of the dataclass ``config`` whose fields ``names``, sample counts at 30 Hz, span the same
-    durations at ``sample_rate_hz`` (rounded, at least 1)."""
-    scale = checked_sample_rate_hz(sample_rate_hz) / PAPER_SAMPLE_RATE_HZ
-    return replace(config, **{name: max(1, int(round(getattr(config, name) * scale))) for name in names})
+    durations at ``sample_rate_hz`` (:func:`samples_at_rate`)."""
+    return replace(config, **{name: samples_at_rate(getattr(config, name), sample_rate_hz) for name in names})
 
 
 #: Largest magnitude accepted in a column (time may be an absolute clock, up to 1e12 s).

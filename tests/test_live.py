@@ -264,3 +264,16 @@ def test_a_live_session_keeps_its_windows_durations_at_the_models_sample_rate(mo
                         progress=False)
     assert at_30.config == LiveConfig() and at_30.gate.window_samples == 200
     assert at_90.config == LiveConfig().at_sample_rate(90.0) and at_90.gate.window_samples == 600
+
+
+def test_the_held_out_gate_evaluation_takes_its_windows_at_the_studys_rate(tmp_path, monkeypatch):
+    from driftlib import live
+    from driftlib.twin import SCENARIOS, simulate_study, with_sample_rate
+
+    simulate_study(with_sample_rate(SCENARIOS["small"], 90.0), seed=3, out=tmp_path)
+    windows = []
+    original = live.StreamGate
+    monkeypatch.setattr(live, "StreamGate", lambda refs, window, every: windows.append((window, every))
+                        or original(refs, window, every))
+    live.evaluate_stream_gate(load_study(tmp_path))
+    assert set(windows) == {(600, 90)}  # 200 and 30 samples at 30 Hz

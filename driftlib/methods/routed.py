@@ -93,9 +93,9 @@ class RoutedExperts(Method):
         if not 0 < self.rest_quantile < 1:
             raise ValueError(f"RoutedExperts.rest_quantile must be in ]0, 1[, got {self.rest_quantile!r}")
 
-    def _signatures_at(self, config) -> SignatureConfig:
-        """The signature's settings at the rate of ``config`` (a TrainingConfig), whose counts are set for 30 Hz."""
-        return self.signature_config.at_sample_rate(config.sample_rate_hz)
+    def _signatures_at(self, sample_rate_hz: float) -> SignatureConfig:
+        """The signature's settings, whose counts are set for 30 Hz, at ``sample_rate_hz``."""
+        return self.signature_config.at_sample_rate(sample_rate_hz)
 
     def _train_expert(self, start, task, config, losses, t):
         net = copy.deepcopy(start)
@@ -115,7 +115,7 @@ class RoutedExperts(Method):
         base, naive = shared.base(), shared.naive()
         losses = list(shared.losses["base"]) + list(shared.losses["naive"])
         experts = {0: naive if self.naive_base else base}
-        sig_config = self._signatures_at(config)
+        sig_config = self._signatures_at(config.sample_rate_hz)
         signatures = {0: signature(tasks[0].train_voltage_v, sig_config)}
         seconds = [shared.seconds["base"] + shared.seconds["naive"]]
         if self.label_free:  # no labels after the base: the base session's expert is the only one
@@ -161,7 +161,7 @@ class RoutedExperts(Method):
         n = len(tasks)
         matrix = np.zeros((n, n))
         routes = []
-        sig_config = self._signatures_at(config)
+        sig_config = self._signatures_at(config.sample_rate_hz)
         for t in range(n):
             row, predictions, read_seconds = [], [], []
             for task in tasks:
@@ -210,7 +210,7 @@ class RoutedExperts(Method):
 
     def _route_saved(self, model, experts, voltage_v, partial: bool = False) -> int:
         """The saved session with an expert whose training recording's signature is nearest ``voltage_v``'s."""
-        sig_config = self._signatures_at(model.config)
+        sig_config = self._signatures_at(model.sample_rate_hz)  # as LiveSession takes its windows
         known = {k: signature(model.sessions[k].train_voltage_v, sig_config) for k in experts}
         return route(signature(voltage_v, sig_config), known, sig_config, partial)
 

@@ -113,7 +113,8 @@ def test_ot_maps_delay_window_keeps_its_duration_at_another_sample_rate(tmp_path
 
     method = get_method("ot_map")
     assert method.for_config(TrainingConfig()) == method
-    simulate_study(with_sample_rate(SCENARIOS["small"], 90.0), seed=3, out=tmp_path)
+    # One 6.7 s cycle per recording keeps the exact transport plans small.
+    simulate_study(with_sample_rate(replace(SCENARIOS["small"], n_samples=200), 90.0), seed=3, out=tmp_path)
     study = load_study(tmp_path)
     config = strategies.run_config(study, smoke=True)
     windows = []

@@ -39,7 +39,7 @@ import pandas as pd
 from scipy.signal import find_peaks
 
 from .hysteresis import loop_area_v_deg, split_cycles
-from .study import PAPER_SAMPLE_RATE_HZ, checked_sample_rate_hz
+from .study import PAPER_SAMPLE_RATE_HZ, checked_sample_rate_hz, samples_at_rate
 
 __all__ = ["PUBLISHED", "ACCEPTED", "PUBLISHED_NAIVE", "recording_statistics", "study_statistics",
            "reference_statistics", "comparison_table", "out_of_range", "naive_reading", "clock_rate_hz",
@@ -90,9 +90,9 @@ def naive_reading(truth_deg, pred_deg, sample_rate_hz: float = PAPER_SAMPLE_RATE
             "rest_reading_deg": float(np.median(pred[rest])), "rest_truth_deg": float(np.median(truth[rest]))}
 
 
-#: Angle peaks closer than this are one pulse (2 s: 60 samples at 30 Hz; the programme's pulses
-#: are 4.7 s or 6.7 s apart).
-MIN_PULSE_SPACING_S = 2.0
+#: Angle peaks closer than this are one pulse: samples at 30 Hz (2 s; the programme's pulses are
+#: 4.7 s or 6.7 s apart).
+MIN_PULSE_SPACING_SAMPLES = 60
 
 
 #: A recording whose clock differs from the rate it is analysed at by more than this is warned about.
@@ -122,13 +122,9 @@ def _analysis_rate_hz(frame: pd.DataFrame, sample_rate_hz: float) -> float:
     return sample_rate_hz
 
 
-def _samples_at(rate_hz: float, seconds: float) -> int:
-    """``seconds`` as a whole number of samples at ``rate_hz`` (at least 1)."""
-    return max(1, int(round(seconds * rate_hz)))
-
-
 def _pulse_peaks(angle_deg: np.ndarray, sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> np.ndarray:
-    peaks, _ = find_peaks(angle_deg, prominence=4.0, distance=_samples_at(sample_rate_hz, MIN_PULSE_SPACING_S))
+    spacing = samples_at_rate(MIN_PULSE_SPACING_SAMPLES, sample_rate_hz)
+    peaks, _ = find_peaks(angle_deg, prominence=4.0, distance=spacing)
     return peaks
 
 
@@ -260,7 +256,8 @@ def _pulse_shapes(frame: pd.DataFrame, rate_hz: float) -> pd.DataFrame:
     v = frame["voltage_v"].to_numpy(float)
     a = frame["angle_deg"].to_numpy(float)
     per_paper_sample = PAPER_SAMPLE_RATE_HZ / rate_hz  # this recording's samples -> samples at 30 Hz
-    cycles = split_cycles(a, min_prominence_deg=4.0, min_distance_samples=_samples_at(rate_hz, MIN_PULSE_SPACING_S))
+    cycles = split_cycles(a, min_prominence_deg=4.0,
+                          min_distance_samples=samples_at_rate(MIN_PULSE_SPACING_SAMPLES, rate_hz))
     rows = []
     for s, e in cycles[1:-1] if len(cycles) > 2 else []:
         seg_a, seg_v = a[s:e + 1], v[s:e + 1]
@@ -306,8 +303,8 @@ def _hinge_slopes(peak_deg: np.ndarray, peak_v: np.ndarray, knee_deg: float = 50
     return float(coef[1]), float(coef[2])
 
 
-#: The longest voltage lead looked for (2 s: 60 samples at 30 Hz).
-MAX_LEAD_S = 2.0
+#: The longest voltage lead looked for: samples at 30 Hz (2 s).
+MAX_LEAD_SAMPLES = 60
 
 
 def _lead_by_xcorr(v: np.ndarray, a: np.ndarray, max_lag: int) -> int:
@@ -332,7 +329,8 @@ def shape_statistics(frame: pd.DataFrame, sample_rate_hz: float = PAPER_SAMPLE_R
     rate_hz = _analysis_rate_hz(frame, sample_rate_hz)
     per_paper_sample = PAPER_SAMPLE_RATE_HZ / rate_hz
     shapes = _pulse_shapes(frame, rate_hz)
-    peaks_all = split_cycles(a, min_prominence_deg=4.0, min_distance_samples=_samples_at(rate_hz, MIN_PULSE_SPACING_S))
+    peaks_all = split_cycles(a, min_prominence_deg=4.0,
+                             min_distance_samples=samples_at_rate(MIN_PULSE_SPACING_SAMPLES, rate_hz))
     peak_idx = np.array([s + int(np.argmax(a[s:e])) for s, e in peaks_all])
     peak_v = np.array([v[s:e].max() for s, e in peaks_all])
     below, above = _hinge_slopes(a[peak_idx], peak_v) if len(peak_idx) else (np.nan, np.nan)
@@ -345,7 +343,7 @@ def shape_statistics(frame: pd.DataFrame, sample_rate_hz: float = PAPER_SAMPLE_R
         "rest_samples": med("rest_samples"),
         "period_samples": float(np.median(np.diff(peak_idx))) * per_paper_sample if len(peak_idx) > 1 else np.nan,
         "voltage_q1_v": float(np.percentile(v, 25)),
-        "lead_xcorr_samples": _lead_by_xcorr(v, a, _samples_at(rate_hz, MAX_LEAD_S)) * per_paper_sample,
+        "lead_xcorr_samples": _lead_by_xcorr(v, a, samples_at_rate(MAX_LEAD_SAMPLES, rate_hz)) * per_paper_sample,
         "lead_at_peak_samples": med("lead_at_peak_samples"),
         "release_deg": med("release_deg"),
         "peak_angle_voltage_corr": float(np.corrcoef(a[peak_idx], peak_v)[0, 1]) if len(peak_idx) > 2 else np.nan,

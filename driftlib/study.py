@@ -42,7 +42,8 @@ import numpy as np
 import pandas as pd
 
 __all__ = [
-    "COLUMNS", "AUTHOR_COLUMNS", "UNITS", "PAPER_SAMPLE_RATE_HZ", "checked_sample_rate_hz", "samples_at_rate", "rescale_sample_counts", "StudyFormatError", "StudyMeta", "Study",
+    "COLUMNS", "AUTHOR_COLUMNS", "UNITS", "PAPER_SAMPLE_RATE_HZ", "checked_sample_rate_hz", "samples_at_rate",
+    "rescale_sample_counts", "StudyFormatError", "StudyMeta", "Study",
     "read_experiment", "write_experiment", "format_row", "load_study", "write_study", "write_meta",
 ]
 
@@ -341,9 +342,10 @@ def _read_meta(root: Path) -> StudyMeta:
     if duplicates:
         raise StudyFormatError(f'"experiments" lists {duplicates} more than once; each id must be unique',
                                meta_path)
-    rate = meta.sample_rate_hz
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0:
-        raise StudyFormatError(f'"sample_rate_hz" must be a positive number, got {rate!r}', meta_path)
+    try:
+        checked_sample_rate_hz(meta.sample_rate_hz, '"sample_rate_hz"')
+    except ValueError as err:
+        raise StudyFormatError(str(err), meta_path) from None
     if not isinstance(meta.input_columns, list) or not meta.input_columns \
             or not all(isinstance(c, str) for c in meta.input_columns) \
             or len(set(meta.input_columns)) != len(meta.input_columns):

@@ -77,7 +77,7 @@ import numpy as np
 import pandas as pd
 
 from .geometry import marker_positions_px, tip_angle_deg
-from .study import COLUMNS, StudyMeta, write_study
+from .study import COLUMNS, StudyMeta, checked_sample_rate_hz, write_study
 
 __all__ = ["ProgrammeConfig", "ActuatorConfig", "PiezoConfig", "ElectronicsConfig",
            "CameraConfig", "RestartRanges", "TwinConfig", "Restart", "draw_restart",
@@ -465,7 +465,6 @@ def with_sample_rate(config: TwinConfig, sample_rate_hz: float) -> TwinConfig:
     >>> with_sample_rate(TwinConfig(), 90.0).n_samples
     4800
     """
-    if not sample_rate_hz > 0:
-        raise ValueError(f"sample_rate_hz must be a positive number, got {sample_rate_hz!r}")
+    sample_rate_hz = checked_sample_rate_hz(sample_rate_hz)
     n_samples = int(round(config.n_samples * sample_rate_hz / config.sample_rate_hz))
-    return replace(config, sample_rate_hz=float(sample_rate_hz), n_samples=n_samples)
+    return replace(config, sample_rate_hz=sample_rate_hz, n_samples=n_samples)

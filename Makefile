@@ -4,6 +4,8 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 ARGS   ?=
+# Test processes: 2 is the CI machine's cores; auto uses every core, 0 runs the suite in this process.
+TEST_WORKERS ?= 2
 
 .PHONY: venv reproduce test lab twin clean
 
@@ -21,7 +23,7 @@ reproduce: venv  ## the full reproduction on the embedded default study (ARGS="-
 	$(PY) -m driftlib reproduce $(ARGS)
 
 test: venv  ## the test suite, doctests and the notebook smoke run
-	$(PY) -m pytest $(ARGS)
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist worksteal $(ARGS)
 
 lab: venv  ## the workbook in JupyterLab, with the project's kernel
 	$(VENV)/bin/jupyter lab notebooks/

@@ -97,7 +97,7 @@ def rescale_sample_counts(config, names, sample_rate_hz: float):
 #: Largest magnitude accepted in a column (time may be an absolute clock, up to 1e12 s).
 MAX_ABS_VALUE = 1e6
 MAX_ABS_TIME_S = 1e12
-DEFAULT_MIN_SAMPLES = 200  # one pulse cycle: the replay buffer and drift gate need this much
+DEFAULT_MIN_SAMPLES = 200  # one pulse cycle at 30 Hz (6.7 s): the replay buffer and drift gate need this much
 
 
 class StudyFormatError(ValueError):
@@ -209,12 +209,14 @@ class Study:
 
 
 def read_experiment(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES,
-                    extra_columns=()) -> pd.DataFrame:
+                    extra_columns=(), min_samples_why: str = "") -> pd.DataFrame:
     """Read one headerless 7-column experiment file into a DataFrame.
 
     Every row must have seven finite numbers (plus one per name in
-    ``extra_columns``) and the time column must increase strictly. The first
-    problem found raises :class:`StudyFormatError` with file, line and column.
+    ``extra_columns``) and the time column must increase strictly, and there
+    must be ``min_samples`` rows (``min_samples_why`` says why, in the error).
+    The first problem found raises :class:`StudyFormatError` with file, line
+    and column.
     """
     names = list(COLUMNS) + list(extra_columns)
     path = Path(path)
@@ -263,7 +265,7 @@ def read_experiment(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES,
         rows.append(values)
     if len(rows) < min_samples:
         raise StudyFormatError(f"too few samples: {len(rows)} rows, expected at least "
-                               f"{min_samples}", path)
+                               f"{min_samples}{f' ({min_samples_why})' if min_samples_why else ''}", path)
     return pd.DataFrame(np.array(rows, dtype=float), columns=names)
 
 
@@ -363,8 +365,12 @@ def _read_meta(root: Path) -> StudyMeta:
     return meta
 
 
-def load_study(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES) -> Study:
+def load_study(path: str | Path, min_samples: int | None = None) -> Study:
     """Load a study folder (``train/``, ``test/``, optional ``study.json``).
+
+    min_samples : the shortest recording accepted; None: one pulse cycle
+        (6.7 s, ``DEFAULT_MIN_SAMPLES`` at 30 Hz) at the study's ``sample_rate_hz``,
+        the least the replay buffer and the drift gate take (600 samples at 90 Hz).
 
     Example
     -------
@@ -402,8 +408,12 @@ def load_study(path: str | Path, min_samples: int = DEFAULT_MIN_SAMPLES) -> Stud
         raise StudyFormatError(f"a study needs at least 2 experiments, found {len(meta.experiments)}",
                                root)
     extra_cols = meta.extra_columns()
-    train = {e: read_experiment(root / "train" / f"{e}.txt", min_samples, extra_cols) for e in meta.experiments}
-    test = {e: read_experiment(root / "test" / f"{e}.txt", min_samples, extra_cols) for e in meta.experiments}
+    why = ""
+    if min_samples is None:
+        min_samples = samples_at_rate(DEFAULT_MIN_SAMPLES, meta.sample_rate_hz)
+        why = f"one {DEFAULT_MIN_SAMPLES / PAPER_SAMPLE_RATE_HZ:.1f} s pulse cycle at the study's {meta.sample_rate_hz:g} Hz"
+    train = {e: read_experiment(root / "train" / f"{e}.txt", min_samples, extra_cols, why) for e in meta.experiments}
+    test = {e: read_experiment(root / "test" / f"{e}.txt", min_samples, extra_cols, why) for e in meta.experiments}
     return Study(meta=meta, train=train, test=test, path=root)
 
 

@@ -71,6 +71,22 @@ def test_too_few_samples(tmp_path):
         read_experiment(path)
 
 
+def test_a_study_s_shortest_recording_is_one_cycle_at_its_rate(tmp_path):
+    """Before: 200 samples at any rate, a third of a cycle at 90 Hz."""
+    from driftlib.study import StudyMeta, write_meta
+    from driftlib.twin import TwinConfig, simulate_study
+
+    simulate_study(TwinConfig(n_experiments=2, n_samples=400), seed=1, out=tmp_path)
+    assert len(load_study(tmp_path).train["0"]) == 400
+    meta = json.loads((tmp_path / "study.json").read_text())
+    write_meta(tmp_path, StudyMeta(**{**meta, "sample_rate_hz": 90.0}))
+    with pytest.raises(StudyFormatError, match=r"400 rows, expected at least 600 \(one 6.7 s pulse cycle at the "
+                                               r"study's 90 Hz\)") as err:
+        load_study(tmp_path)
+    assert err.value.path.name == "0.txt"
+    assert len(load_study(tmp_path, min_samples=400).train["0"]) == 400  # a caller's own minimum stands
+
+
 def test_missing_file_and_folder(tmp_path, small_study):
     with pytest.raises(StudyFormatError, match="experiment file is missing"):
         read_experiment(tmp_path / "nope.txt")

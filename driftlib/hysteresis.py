@@ -27,6 +27,8 @@ import numpy as np
 import pandas as pd
 from scipy.signal import find_peaks
 
+from .study import PAPER_SAMPLE_RATE_HZ, samples_at_rate
+
 __all__ = ["loop_area_v_deg", "shoelace_area", "split_cycles", "cycle_areas_v_deg",
            "max_gap_percent", "select_base", "ensure_base", "hysteresis_table"]
 
@@ -44,7 +46,11 @@ def shoelace_area(x, y) -> float:
 
 def split_cycles(angle_deg, min_prominence_deg: float = 3.0,
                  min_distance_samples: int = 40) -> list[tuple[int, int]]:
-    """(start, stop) index pairs, one per pulse, split at the angle minima between peaks."""
+    """(start, stop) index pairs, one per pulse, split at the angle minima between peaks.
+
+    ``min_distance_samples``: the closest two peaks may be, 1.3 s at 30 Hz
+    (the twin's and the authors' pulses come every 4.7-6.7 s).
+    """
     angle = np.asarray(angle_deg, float)
     peaks, _ = find_peaks(angle, prominence=min_prominence_deg, distance=min_distance_samples)
     if len(peaks) == 0:
@@ -105,17 +111,23 @@ def ensure_base(study) -> str:
     return study.meta.base
 
 
-def hysteresis_table(recordings: dict[str, pd.DataFrame]) -> pd.DataFrame:
-    """One row per experiment: loop area, per-cycle areas, max gap and the base flag."""
+def hysteresis_table(recordings: dict[str, pd.DataFrame],
+                     sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> pd.DataFrame:
+    """One row per experiment: loop area, per-cycle areas, max gap and the base flag.
+
+    ``sample_rate_hz``: the recordings' rate, at which :func:`split_cycles`'
+    pulse spacing keeps its 1.3 s (40 samples at 30 Hz, 8 at 6 Hz).
+    """
+    split = {"min_distance_samples": samples_at_rate(40, sample_rate_hz)}
     rows = []
     for exp_id, df in recordings.items():
         v, a = df["voltage_v"].to_numpy(), df["angle_deg"].to_numpy()
-        cycles = cycle_areas_v_deg(v, a)
+        cycles = cycle_areas_v_deg(v, a, **split)
         rows.append({"experiment": exp_id, "loop_area_v_deg": loop_area_v_deg(v, a),
                      "cycles": len(cycles),
                      "cycle_area_mean_v_deg": float(cycles.mean()) if len(cycles) else np.nan,
                      "cycle_area_sum_v_deg": float(cycles.sum()),
-                     "max_gap_percent": max_gap_percent(v, a)})
+                     "max_gap_percent": max_gap_percent(v, a, **split)})
     table = pd.DataFrame(rows)
     table["is_base"] = table["experiment"] == select_base(recordings)
     return table

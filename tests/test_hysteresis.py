@@ -83,3 +83,17 @@ def test_base_is_the_smallest_loop_in_magnitude_and_a_named_base_is_kept(small_s
     other = next(e for e in study.meta.experiments if e != study.meta.base)
     study.meta.base = other
     assert hysteresis.ensure_base(study) == other and study.tasks()[0] == other
+
+
+def test_cycles_are_split_at_the_same_pulses_at_a_low_sample_rate(tmp_path):
+    """Before: 40 samples between peaks at any rate, 6.7 s at 6 Hz, so about every other pulse was missed."""
+    from driftlib.study import load_study
+    from driftlib.twin import TwinConfig, simulate_study, with_sample_rate
+
+    counts = {}
+    for rate in (30.0, 6.0):
+        simulate_study(with_sample_rate(TwinConfig(n_experiments=2, n_samples=1600), rate), seed=4,
+                       out=tmp_path / str(rate))
+        study = load_study(tmp_path / str(rate))
+        counts[rate] = list(hysteresis.hysteresis_table(study.train, rate)["cycles"])
+    assert counts[6.0] == counts[30.0] and min(counts[30.0]) >= 10

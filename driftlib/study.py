@@ -411,7 +411,8 @@ def load_study(path: str | Path, min_samples: int | None = None) -> Study:
     why = ""
     if min_samples is None:
         min_samples = samples_at_rate(DEFAULT_MIN_SAMPLES, meta.sample_rate_hz)
-        why = f"one {DEFAULT_MIN_SAMPLES / PAPER_SAMPLE_RATE_HZ:.1f} s pulse cycle at the study's {meta.sample_rate_hz:g} Hz"
+        why = (f"one {DEFAULT_MIN_SAMPLES / PAPER_SAMPLE_RATE_HZ:.1f} s pulse cycle at the study's "
+               f"{meta.sample_rate_hz:g} Hz")
     train = {e: read_experiment(root / "train" / f"{e}.txt", min_samples, extra_cols, why) for e in meta.experiments}
     test = {e: read_experiment(root / "test" / f"{e}.txt", min_samples, extra_cols, why) for e in meta.experiments}
     return Study(meta=meta, train=train, test=test, path=root)

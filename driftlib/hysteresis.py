@@ -44,12 +44,17 @@ def shoelace_area(x, y) -> float:
     return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
+#: The closest two pulse peaks may be, in samples at 30 Hz (1.3 s; the twin's and the authors'
+#: pulses come every 4.7-6.7 s).
+MIN_PULSE_SPACING_SAMPLES = 40
+
+
 def split_cycles(angle_deg, min_prominence_deg: float = 3.0,
-                 min_distance_samples: int = 40) -> list[tuple[int, int]]:
+                 min_distance_samples: int = MIN_PULSE_SPACING_SAMPLES) -> list[tuple[int, int]]:
     """(start, stop) index pairs, one per pulse, split at the angle minima between peaks.
 
-    ``min_distance_samples``: the closest two peaks may be, 1.3 s at 30 Hz
-    (the twin's and the authors' pulses come every 4.7-6.7 s).
+    ``min_distance_samples``: the closest two peaks may be (the default is
+    for 30 Hz; :func:`hysteresis_table` scales it to the study's rate).
     """
     angle = np.asarray(angle_deg, float)
     peaks, _ = find_peaks(angle, prominence=min_prominence_deg, distance=min_distance_samples)
@@ -118,7 +123,7 @@ def hysteresis_table(recordings: dict[str, pd.DataFrame],
     ``sample_rate_hz``: the recordings' rate, at which :func:`split_cycles`'
     pulse spacing keeps its 1.3 s (40 samples at 30 Hz, 8 at 6 Hz).
     """
-    split = {"min_distance_samples": samples_at_rate(40, sample_rate_hz)}
+    split = {"min_distance_samples": samples_at_rate(MIN_PULSE_SPACING_SAMPLES, sample_rate_hz)}
     rows = []
     for exp_id, df in recordings.items():
         v, a = df["voltage_v"].to_numpy(), df["angle_deg"].to_numpy()

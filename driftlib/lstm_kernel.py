@@ -9,6 +9,10 @@ the biases) are whole-sequence matrix products done in torch outside. These
 two kernels are what is left: per time step a 64x16 matrix-vector product
 and the gate non-linearities, in PyTorch's gate order (input, forget, cell,
 output) and from a zero state, as ``nn.LSTM`` does for an unbatched input.
+The forward's 80 exponentials per step are taken eight at a time by
+:mod:`driftlib.vector_exp`, with libm's bits. (numba caches a kernel by its
+own file: a change here must come with a change to
+:mod:`driftlib.network_kernel`, whose steps call these.)
 
 Sequences of one call may have different lengths (a recording's last
 minibatch is shorter); rows past a sequence's length are left untouched
@@ -29,19 +33,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from .vector_exp import exp_into
+
 __all__ = ["lstm_forward", "lstm_backward"]
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _sigmoid(x):
-    return np.float32(1.0) / (np.float32(1.0) + np.exp(-x))
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _tanh(x):
-    # tanh(x) = 2 sigmoid(2x) - 1: within 2e-7 of libm's tanhf (absolute; |tanh| <= 1)
-    # at a quarter of its cost, which dominates the forward step.
-    return np.float32(2.0) * _sigmoid(np.float32(2.0) * x) - np.float32(1.0)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -54,7 +48,15 @@ def lstm_forward(xg, w_hh, lengths, h, c, acts, tc):
     n_seq, _, four_h = xg.shape
     hidden = four_h // 4
     w_t = np.ascontiguousarray(w_hh.T)  # (H, 4H): the inner loop below runs along a row
+    one, two = np.float32(1.0), np.float32(2.0)
     gates = np.empty(four_h, np.float32)
+    # The exponentials of a step are taken together, eight at a time (vector_exp: libm's bits).
+    # sigmoid(x) = 1 / (1 + exp(-x)); tanh(x) = 2 sigmoid(2x) - 1, within 2e-7 of libm's tanhf
+    # (absolute; |tanh| <= 1) at a quarter of its cost.
+    exp_arg = np.empty(four_h, np.float32)
+    exp_val = np.empty(four_h, np.float32)
+    cell_arg = np.empty(hidden, np.float32)
+    cell_val = np.empty(hidden, np.float32)
     for b in range(n_seq):
         h_prev = np.zeros(hidden, np.float32)
         c_prev = np.zeros(hidden, np.float32)
@@ -65,19 +67,26 @@ def lstm_forward(xg, w_hh, lengths, h, c, acts, tc):
                     gates[j] += w_t[k, j] * h_prev[k]
             for j in range(four_h):
                 if hidden * 2 <= j < hidden * 3:
-                    acts[b, t, j] = _tanh(gates[j])
+                    exp_arg[j] = -(two * gates[j])
                 else:
-                    acts[b, t, j] = _sigmoid(gates[j])
+                    exp_arg[j] = -gates[j]
+            exp_into(exp_arg, exp_val)
+            for j in range(four_h):
+                sig = one / (one + exp_val[j])
+                acts[b, t, j] = two * sig - one if hidden * 2 <= j < hidden * 3 else sig
             for k in range(hidden):
                 i, f = acts[b, t, k], acts[b, t, hidden + k]
-                g, o = acts[b, t, 2 * hidden + k], acts[b, t, 3 * hidden + k]
+                g = acts[b, t, 2 * hidden + k]
                 cell = f * c_prev[k] + i * g
                 c[b, t, k] = cell
-                tanh_c = _tanh(cell)
-                tc[b, t, k] = tanh_c
-                h[b, t, k] = o * tanh_c
                 c_prev[k] = cell
-                h_prev[k] = o * tanh_c
+                cell_arg[k] = -(two * cell)
+            exp_into(cell_arg, cell_val)
+            for k in range(hidden):
+                tanh_c = two * (one / (one + cell_val[k])) - one
+                tc[b, t, k] = tanh_c
+                h[b, t, k] = acts[b, t, 3 * hidden + k] * tanh_c
+                h_prev[k] = h[b, t, k]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

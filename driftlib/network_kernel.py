@@ -14,6 +14,10 @@ all-ones dynamic part, whose units stay equal) one unit is computed and
 counted 256 times; otherwise the backward products skip the units that are
 off on every row of the step (:func:`_dynamic_backward`).
 
+numba caches each compiled kernel by its own file only: a change to
+:mod:`driftlib.lstm_kernel` or :mod:`driftlib.vector_exp` must come with a
+change to this file, or its cached steps keep calling the old code.
+
 Parameters live in one flat float32 vector in ``DriftNet.named_parameters()``
 order (LSTM ``weight_ih, weight_hh, bias_ih, bias_hh``, linear ``weight,
 bias``, dynamic ``hidden.weight, hidden.bias, out.weight, out.bias``); the

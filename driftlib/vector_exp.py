@@ -28,7 +28,9 @@ platform's libm) bit for bit; on this machine (glibc 2.36, an FMA CPU) every
 one of the 2^32 float32 inputs gives the same bits. With another libm (macOS,
 musl, an old glibc or a CPU without FMA) the kernel still gives these bits,
 within 0.502 ulp of the exact value, and so the same numbers on every CPU;
-they may then differ from that platform's ``np.exp`` in the last bit.
+they may then differ from that platform's ``np.exp`` in the last bit. (On
+a CPU without FMA, LLVM computes the fused operations in software: the same
+bits, slowly.)
 
 numba caches a compiled kernel by its own file only, and the LSTM's and
 the network's kernels (:mod:`driftlib.lstm_kernel`,

@@ -10,9 +10,7 @@ two kernels are what is left: per time step a 64x16 matrix-vector product
 and the gate non-linearities, in PyTorch's gate order (input, forget, cell,
 output) and from a zero state, as ``nn.LSTM`` does for an unbatched input.
 The forward's 80 exponentials per step are taken eight at a time by
-:mod:`driftlib.vector_exp`, with libm's bits. (numba caches a kernel by its
-own file: a change here must come with a change to
-:mod:`driftlib.network_kernel`, whose steps call these.)
+:mod:`driftlib.vector_exp`, with libm's bits.
 
 Sequences of one call may have different lengths (a recording's last
 minibatch is shorter); rows past a sequence's length are left untouched
@@ -30,12 +28,17 @@ Example
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numba
 import numpy as np
 
+from .kernel_cache import drop_stale_cache
 from .vector_exp import exp_into
 
 __all__ = ["lstm_forward", "lstm_backward"]
+
+drop_stale_cache(__file__, Path(__file__).with_name("vector_exp.py"))  # the forward inlines its exp
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

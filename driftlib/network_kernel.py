@@ -14,10 +14,6 @@ all-ones dynamic part, whose units stay equal) one unit is computed and
 counted 256 times; otherwise the backward products skip the units that are
 off on every row of the step (:func:`_dynamic_backward`).
 
-numba caches each compiled kernel by its own file only: a change to
-:mod:`driftlib.lstm_kernel` or :mod:`driftlib.vector_exp` must come with a
-change to this file, or its cached steps keep calling the old code.
-
 Parameters live in one flat float32 vector in ``DriftNet.named_parameters()``
 order (LSTM ``weight_ih, weight_hh, bias_ih, bias_hh``, linear ``weight,
 bias``, dynamic ``hidden.weight, hidden.bias, out.weight, out.bias``); the
@@ -34,13 +30,19 @@ Example
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numba
 import numpy as np
 
+from .kernel_cache import drop_stale_cache
 from .lstm_kernel import lstm_backward, lstm_forward
 
 __all__ = ["parameter_sizes", "network_forward", "network_step", "dynamic_step", "adam_update", "anchor_gradient",
            "dynamic_offset", "all_segments", "tied_segments", "is_tied", "untie", "dynamic_epoch", "network_epoch"]
+
+# The steps inline the LSTM's kernels and their exponentials.
+drop_stale_cache(__file__, *(Path(__file__).with_name(name) for name in ("lstm_kernel.py", "vector_exp.py")))
 
 
 def parameter_sizes(net) -> np.ndarray:

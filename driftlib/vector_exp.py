@@ -32,10 +32,8 @@ they may then differ from that platform's ``np.exp`` in the last bit. (On
 a CPU without FMA, LLVM computes the fused operations in software: the same
 bits, slowly.)
 
-numba caches a compiled kernel by its own file only, and the LSTM's and
-the network's kernels (:mod:`driftlib.lstm_kernel`,
-:mod:`driftlib.network_kernel`) inline this one: a change here must come
-with a change to both files, or their cached kernels keep the old code.
+The LSTM's and the network's kernels inline this one; their numba caches
+are dropped when this file changes (:mod:`driftlib.kernel_cache`).
 
 Example
 -------

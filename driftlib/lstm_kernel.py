@@ -101,7 +101,7 @@ def lstm_backward(dh, w_hh, lengths, c, acts, tc, dgates):
     """
     n_seq, _, four_h = acts.shape
     hidden = four_h // 4
-    one = np.float32(1.0)
+    one, zero = np.float32(1.0), np.float32(0.0)
     for b in range(n_seq):
         dh_next = np.zeros(hidden, np.float32)
         dc_next = np.zeros(hidden, np.float32)
@@ -112,13 +112,33 @@ def lstm_backward(dh, w_hh, lengths, c, acts, tc, dgates):
                 tanh_c = tc[b, t, k]
                 grad_h = dh[b, t, k] + dh_next[k]
                 grad_c = dc_next[k] + grad_h * o * (one - tanh_c * tanh_c)
-                c_before = c[b, t - 1, k] if t > 0 else np.float32(0.0)
+                c_before = c[b, t - 1, k] if t > 0 else zero
                 dgates[b, t, k] = grad_c * g * i * (one - i)
                 dgates[b, t, hidden + k] = grad_c * c_before * f * (one - f)
                 dgates[b, t, 2 * hidden + k] = grad_c * i * (one - g * g)
                 dgates[b, t, 3 * hidden + k] = grad_h * tanh_c * o * (one - o)
                 dc_next[k] = grad_c * f
-            dh_next[:] = np.float32(0.0)
-            for j in range(four_h):
-                for k in range(hidden):
-                    dh_next[k] += w_hh[j, k] * dgates[b, t, j]
+            # dh_next[k] = sum_j w_hh[j, k] dgates[j], summed over j in order, eight k at a time in
+            # local sums: summed into the array, every add waited on the store before it (20 % slower).
+            row = dgates[b, t]
+            k0 = 0
+            while k0 + 8 <= hidden:
+                s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = zero
+                for j in range(four_h):
+                    d, w = row[j], w_hh[j]
+                    s0 += w[k0] * d
+                    s1 += w[k0 + 1] * d
+                    s2 += w[k0 + 2] * d
+                    s3 += w[k0 + 3] * d
+                    s4 += w[k0 + 4] * d
+                    s5 += w[k0 + 5] * d
+                    s6 += w[k0 + 6] * d
+                    s7 += w[k0 + 7] * d
+                dh_next[k0], dh_next[k0 + 1], dh_next[k0 + 2], dh_next[k0 + 3] = s0, s1, s2, s3
+                dh_next[k0 + 4], dh_next[k0 + 5], dh_next[k0 + 6], dh_next[k0 + 7] = s4, s5, s6, s7
+                k0 += 8
+            for k in range(k0, hidden):
+                total = zero
+                for j in range(four_h):
+                    total += w_hh[j, k] * row[j]
+                dh_next[k] = total

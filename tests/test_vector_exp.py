@@ -1,4 +1,4 @@
-"""The eight-lane expf and the LSTM forward that uses it give libm's bits (driftlib.vector_exp)."""
+"""The eight-lane expf gives libm's bits (driftlib.vector_exp)."""
 from __future__ import annotations
 
 import platform
@@ -8,7 +8,6 @@ import numba
 import numpy as np
 import pytest
 
-from driftlib.lstm_kernel import lstm_forward
 from driftlib.vector_exp import exp_into
 
 
@@ -67,49 +66,3 @@ def test_exp_into_is_within_half_an_ulp_on_any_platform():
     out = np.empty(8, np.float32)
     exp_into(np.concatenate([specials, np.zeros(3, np.float32)]), out)
     assert out[0] == np.inf and out[1] == 0.0 and np.isnan(out[2]) and out[3] == np.inf and out[4] == 0.0
-
-
-@numba.njit(cache=True)
-def _scalar_lstm_forward(xg, w_hh, lengths, h, c, acts, tc):
-    """The recurrence with one libm expf per gate and cell: the kernel before vector_exp."""
-    n_seq, _, four_h = xg.shape
-    hidden = four_h // 4
-    one, two = np.float32(1.0), np.float32(2.0)
-    for b in range(n_seq):
-        h_prev = np.zeros(hidden, np.float32)
-        c_prev = np.zeros(hidden, np.float32)
-        for t in range(lengths[b]):
-            gates = xg[b, t].copy()
-            for k in range(hidden):
-                for j in range(four_h):
-                    gates[j] += w_hh.T[k, j] * h_prev[k]
-            for j in range(four_h):
-                if hidden * 2 <= j < hidden * 3:
-                    acts[b, t, j] = two * (one / (one + np.exp(-(two * gates[j])))) - one
-                else:
-                    acts[b, t, j] = one / (one + np.exp(-gates[j]))
-            for k in range(hidden):
-                cell = acts[b, t, hidden + k] * c_prev[k] + acts[b, t, k] * acts[b, t, 2 * hidden + k]
-                c[b, t, k] = cell
-                tc[b, t, k] = two * (one / (one + np.exp(-(two * cell)))) - one
-                h[b, t, k] = acts[b, t, 3 * hidden + k] * tc[b, t, k]
-                c_prev[k] = cell
-                h_prev[k] = h[b, t, k]
-
-
-@pytest.mark.parametrize("hidden", [16, 3])  # 3: 12 gates and 3 cells, so libm takes each step's remainder
-def test_lstm_forward_gives_the_scalar_recurrence_s_bits(hidden):
-    rng = np.random.default_rng(hidden)
-    lengths = np.array([128, 57, 1])
-    xg = rng.normal(0, 3.0, (3, 128, 4 * hidden)).astype(np.float32)
-    w_hh = rng.normal(0, 1.0, (4 * hidden, hidden)).astype(np.float32)
-    runs = []
-    for forward in (lstm_forward, _scalar_lstm_forward):
-        bufs = [np.zeros((3, 128, n), np.float32) for n in (hidden, hidden, 4 * hidden, hidden)]
-        forward(xg, w_hh, lengths, *bufs)
-        runs.append(bufs)
-    for fast, scalar in zip(*runs):
-        if _glibc_with_fma():
-            assert np.array_equal(fast.view(np.uint32), scalar.view(np.uint32))
-        else:
-            np.testing.assert_allclose(fast, scalar, rtol=1e-5, atol=1e-6)

@@ -2,8 +2,8 @@
 
 The forward recurrence (:mod:`driftlib.lstm_kernel`) takes 80 exponentials
 per time step (64 gates, 16 cell values), and numba compiles each ``np.exp``
-of a float32 to a call of libm's ``expf``: on the tied whole-network methods
-a third of a training step. LLVM does not vectorise those calls, nor a
+of a float32 to a call of libm's ``expf``: half of the forward's time.
+LLVM does not vectorise those calls, nor a
 scalar copy of the algorithm (its table look-up is a gather).
 :func:`exp8_into` is that algorithm written as eight-lane LLVM vector
 instructions. Since the paper's training is chaotic (README, "Speed"), any
@@ -23,9 +23,11 @@ are glibc's (numbers, not code). Beyond the normal range the result is
 glibc's too: ``inf`` above 0x1.62e42ep6 (88.72), ``0`` below -0x1.9fe368p6
 (-103.97), NaN for NaN.
 
-``tests/test_vector_exp.py`` compares it with numba's ``np.exp`` (the
-platform's libm) bit for bit; on this machine (glibc 2.36, an FMA CPU) every
-one of the 2^32 float32 inputs gives the same bits. With another libm (macOS,
+On the machine it was written on (glibc 2.36, an FMA CPU) a scan of all
+2^32 float32 inputs found libm's bits for every one;
+``tests/test_vector_exp.py`` checks two million of them, the range's edges
+and the two inputs where glibc's build without FMA rounds differently
+against numba's ``np.exp`` (the platform's libm). With another libm (macOS,
 musl, an old glibc or a CPU without FMA) the kernel still gives these bits,
 within 0.502 ulp of the exact value, and so the same numbers on every CPU;
 they may then differ from that platform's ``np.exp`` in the last bit. (On

@@ -60,7 +60,9 @@ def test_exp_into_is_within_half_an_ulp_on_any_platform():
     fast = np.empty_like(x)
     exp_into(x, fast)
     exact = np.exp(x.astype(np.float64))
-    ulp = np.spacing(np.abs(fast)).astype(np.float64)
+    # A float32 ulp, in float64: np.spacing(float32) of a result near 1e-38 is subnormal, and zero
+    # when another test of this process has turned on flush-to-zero (configure_torch).
+    ulp = np.ldexp(1.0, np.frexp(fast.astype(np.float64))[1] - 24)
     assert np.max(np.abs(fast - exact) / ulp) < 0.502
     specials = np.array([np.inf, -np.inf, np.nan, 200.0, -200.0], np.float32)
     out = np.empty(8, np.float32)

@@ -34,11 +34,20 @@ import numba
 import numpy as np
 
 from .kernel_cache import drop_stale_cache
-from .vector_exp import exp_into
+from .lstm_vector_step import HIDDEN, backward_step16, forward_step16
+from .vector_exp import EXP_TABLE, exp_into
 
 __all__ = ["lstm_forward", "lstm_backward"]
 
-drop_stale_cache(__file__, Path(__file__).with_name("vector_exp.py"))  # the forward inlines its exp
+# The kernels inline the vector step and its exp: numba's cache must follow those files too.
+drop_stale_cache(__file__, *(Path(__file__).with_name(name) for name in ("vector_exp.py", "lstm_vector_step.py")))
+
+
+@numba.njit(cache=True, nogil=True)
+def _rows_contiguous(a, b, c, d, e):
+    """Whether the last axis of every array is contiguous float32 (what the vector step loads)."""
+    return a.strides[-1] == 4 and b.strides[-1] == 4 and c.strides[-1] == 4 and d.strides[-1] == 4 \
+        and e.strides[-1] == 4
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -51,6 +60,16 @@ def lstm_forward(xg, w_hh, lengths, h, c, acts, tc):
     n_seq, _, four_h = xg.shape
     hidden = four_h // 4
     w_t = np.ascontiguousarray(w_hh.T)  # (H, 4H): the inner loop below runs along a row
+    if hidden == HIDDEN and _rows_contiguous(xg, h, c, acts, tc):
+        # The network's size: the same arithmetic with the step's values in registers (lstm_vector_step).
+        h_state = np.empty(hidden, np.float32)
+        c_state = np.empty(hidden, np.float32)
+        for b in range(n_seq):
+            h_state[:] = np.float32(0.0)
+            c_state[:] = np.float32(0.0)
+            for t in range(lengths[b]):
+                forward_step16(xg, w_t, b, t, h_state, c_state, acts, c, tc, h, EXP_TABLE)
+        return
     one, two = np.float32(1.0), np.float32(2.0)
     gates = np.empty(four_h, np.float32)
     # The exponentials of a step are taken together, eight at a time (vector_exp: libm's bits).
@@ -102,6 +121,16 @@ def lstm_backward(dh, w_hh, lengths, c, acts, tc, dgates):
     n_seq, _, four_h = acts.shape
     hidden = four_h // 4
     one, zero = np.float32(1.0), np.float32(0.0)
+    if hidden == HIDDEN and _rows_contiguous(dh, c, acts, tc, dgates):
+        w_rows = np.ascontiguousarray(w_hh)
+        dh_state = np.empty(hidden, np.float32)
+        dc_state = np.empty(hidden, np.float32)
+        for b in range(n_seq):
+            dh_state[:] = zero
+            dc_state[:] = zero
+            for t in range(lengths[b] - 1, -1, -1):
+                backward_step16(dh, w_rows, b, t, c, acts, tc, dh_state, dc_state, dgates)
+        return
     for b in range(n_seq):
         dh_next = np.zeros(hidden, np.float32)
         dc_next = np.zeros(hidden, np.float32)

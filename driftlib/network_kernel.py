@@ -42,7 +42,8 @@ __all__ = ["parameter_sizes", "network_forward", "network_step", "dynamic_step",
            "dynamic_offset", "all_segments", "tied_segments", "is_tied", "untie", "dynamic_epoch", "network_epoch"]
 
 # The steps inline the LSTM's kernels and their exponentials.
-drop_stale_cache(__file__, *(Path(__file__).with_name(name) for name in ("lstm_kernel.py", "vector_exp.py")))
+drop_stale_cache(__file__, *(Path(__file__).with_name(name)
+                             for name in ("lstm_kernel.py", "lstm_vector_step.py", "vector_exp.py")))
 
 
 def parameter_sizes(net) -> np.ndarray:

@@ -60,7 +60,7 @@ from llvmlite import ir
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["LANES", "exp8_into", "exp_into"]
+__all__ = ["EXP_TABLE", "LANES", "exp8_into", "exp8_values", "exp_into"]
 
 LANES = 8
 _TABLE_BITS = 5  # 32 entries
@@ -79,6 +79,7 @@ def _two_to_the_32nds() -> np.ndarray:
 
 
 _TABLE = _two_to_the_32nds()
+EXP_TABLE = _TABLE  # the table exp8_values reads, for intrinsics that call it
 _N = float(1 << _TABLE_BITS)
 _INV_LN2_N = float.fromhex("0x1.71547652b82fep+0") * _N
 _SHIFT = float.fromhex("0x1.8p+52")
@@ -100,6 +101,41 @@ def _splat(vector_type, value):
     return ir.Constant(vector_type, [value] * vector_type.count)
 
 
+def exp8_values(builder, x, table_data):
+    """Emit ``expf`` of an eight-lane float32 vector ``x``; ``table_data`` points at :data:`_TABLE`'s int64s.
+
+    For other intrinsics that hold their values in registers
+    (:mod:`driftlib.lstm_vector_step`); :func:`exp8_into` is this between arrays.
+    """
+    f32, f64, i64 = ir.FloatType(), ir.DoubleType(), ir.IntType(64)
+    v_f32, v_f64, v_i64 = ir.VectorType(f32, LANES), ir.VectorType(f64, LANES), ir.VectorType(i64, LANES)
+    xd = builder.fpext(x, v_f64)
+    # The normal path runs on every lane; lanes outside it compute exp(0) and are replaced at the end.
+    normal = builder.and_(builder.fcmp_ordered(">=", xd, _splat(v_f64, _UNDERFLOW_BELOW)),
+                          builder.fcmp_ordered("<=", xd, _splat(v_f64, _OVERFLOW_ABOVE)))
+    xs = builder.select(normal, xd, _splat(v_f64, 0.0))
+    kd = _vector_fma(builder, _splat(v_f64, _INV_LN2_N), xs, _splat(v_f64, _SHIFT))
+    ki = builder.bitcast(kd, v_i64)  # k in the low bits of 1.5 * 2^52 + k
+    kd = builder.fsub(kd, _splat(v_f64, _SHIFT))
+    r = _vector_fma(builder, _splat(v_f64, _INV_LN2_N), xs, builder.fsub(_splat(v_f64, -0.0), kd))
+    index = builder.and_(ki, _splat(v_i64, (1 << _TABLE_BITS) - 1))
+    entries = ir.Constant(v_i64, ir.Undefined)
+    for lane in range(LANES):
+        slot = builder.gep(table_data, [builder.extract_element(index, ir.Constant(ir.IntType(32), lane))])
+        entries = builder.insert_element(entries, builder.load(slot), ir.Constant(ir.IntType(32), lane))
+    scale = builder.bitcast(builder.add(entries, builder.shl(ki, _splat(v_i64, 52 - _TABLE_BITS))), v_f64)
+    z = _vector_fma(builder, _splat(v_f64, _C0), r, _splat(v_f64, _C1))
+    r2 = builder.fmul(r, r)
+    y = _vector_fma(builder, _splat(v_f64, _C2), r, _splat(v_f64, 1.0))
+    y = _vector_fma(builder, z, r2, y)
+    result = builder.fptrunc(builder.fmul(y, scale), v_f32)
+    # Outside: +inf above, 0 below (-inf included), NaN stays NaN (glibc returns x + x).
+    outside = builder.select(builder.fcmp_ordered(">", x, _splat(v_f32, _OVERFLOW_ABOVE)), _splat(v_f32, np.inf),
+                             builder.select(builder.fcmp_ordered("<", x, _splat(v_f32, _UNDERFLOW_BELOW)),
+                                            _splat(v_f32, 0.0), builder.fadd(x, x)))
+    return builder.select(normal, result, outside)
+
+
 @intrinsic
 def _exp8(typingctx, src, src_start, dst, dst_start, table):
     sig = numba.types.void(src, src_start, dst, dst_start, table)
@@ -108,36 +144,10 @@ def _exp8(typingctx, src, src_start, dst, dst_start, table):
         src_ary = context.make_array(signature.args[0])(context, builder, args[0])
         dst_ary = context.make_array(signature.args[2])(context, builder, args[2])
         table_ary = context.make_array(signature.args[4])(context, builder, args[4])
-        f32, f64, i64 = ir.FloatType(), ir.DoubleType(), ir.IntType(64)
-        v_f32, v_f64, v_i64 = ir.VectorType(f32, LANES), ir.VectorType(f64, LANES), ir.VectorType(i64, LANES)
+        i64, v_f32 = ir.IntType(64), ir.VectorType(ir.FloatType(), LANES)
         start = builder.sext(args[1], i64) if args[1].type.width < 64 else args[1]
         src_ptr = builder.bitcast(builder.gep(src_ary.data, [start]), v_f32.as_pointer())
-        x = builder.load(src_ptr, align=4)
-        xd = builder.fpext(x, v_f64)
-        # The normal path runs on every lane; lanes outside it compute exp(0) and are replaced at the end.
-        normal = builder.and_(builder.fcmp_ordered(">=", xd, _splat(v_f64, _UNDERFLOW_BELOW)),
-                              builder.fcmp_ordered("<=", xd, _splat(v_f64, _OVERFLOW_ABOVE)))
-        xs = builder.select(normal, xd, _splat(v_f64, 0.0))
-        kd = _vector_fma(builder, _splat(v_f64, _INV_LN2_N), xs, _splat(v_f64, _SHIFT))
-        ki = builder.bitcast(kd, v_i64)  # k in the low bits of 1.5 * 2^52 + k
-        kd = builder.fsub(kd, _splat(v_f64, _SHIFT))
-        r = _vector_fma(builder, _splat(v_f64, _INV_LN2_N), xs, builder.fsub(_splat(v_f64, -0.0), kd))
-        index = builder.and_(ki, _splat(v_i64, (1 << _TABLE_BITS) - 1))
-        entries = ir.Constant(v_i64, ir.Undefined)
-        for lane in range(LANES):
-            slot = builder.gep(table_ary.data, [builder.extract_element(index, ir.Constant(ir.IntType(32), lane))])
-            entries = builder.insert_element(entries, builder.load(slot), ir.Constant(ir.IntType(32), lane))
-        scale = builder.bitcast(builder.add(entries, builder.shl(ki, _splat(v_i64, 52 - _TABLE_BITS))), v_f64)
-        z = _vector_fma(builder, _splat(v_f64, _C0), r, _splat(v_f64, _C1))
-        r2 = builder.fmul(r, r)
-        y = _vector_fma(builder, _splat(v_f64, _C2), r, _splat(v_f64, 1.0))
-        y = _vector_fma(builder, z, r2, y)
-        result = builder.fptrunc(builder.fmul(y, scale), v_f32)
-        # Outside: +inf above, 0 below (-inf included), NaN stays NaN (glibc returns x + x).
-        outside = builder.select(builder.fcmp_ordered(">", x, _splat(v_f32, _OVERFLOW_ABOVE)), _splat(v_f32, np.inf),
-                                 builder.select(builder.fcmp_ordered("<", x, _splat(v_f32, _UNDERFLOW_BELOW)),
-                                                _splat(v_f32, 0.0), builder.fadd(x, x)))
-        result = builder.select(normal, result, outside)
+        result = exp8_values(builder, builder.load(src_ptr, align=4), table_ary.data)
         start = builder.sext(args[3], i64) if args[3].type.width < 64 else args[3]
         dst_ptr = builder.bitcast(builder.gep(dst_ary.data, [start]), v_f32.as_pointer())
         builder.store(result, dst_ptr, align=4)

@@ -1,11 +1,14 @@
 """The compiled LSTM recurrence gives the bits of its plain scalar loops (driftlib.lstm_kernel).
 
-The references below are the kernels as they were before their two
+The references below are the kernels as they were before their
 optimisations: one libm ``expf`` per gate and cell forward (now eight at a
 time, :mod:`driftlib.vector_exp`), and ``dh_{t-1}`` summed into an array
-backward (now eight running sums). Both keep every operation and its order,
-so the results must be equal bit for bit where the platform's libm is the
-one :mod:`driftlib.vector_exp` reproduces (:func:`_glibc_with_fma`).
+backward (now eight running sums); and for the network's 16 hidden units, a
+whole time step in vector registers (:mod:`driftlib.lstm_vector_step`),
+which runs when the rows are contiguous (otherwise the loops do). All keep
+every operation and its order, so the results must be equal bit for bit
+where the platform's libm is the one :mod:`driftlib.vector_exp` reproduces
+(:func:`_glibc_with_fma`).
 """
 from __future__ import annotations
 
@@ -76,21 +79,29 @@ def _equal(fast, plain):
     return np.allclose(fast, plain, rtol=1e-5, atol=1e-6)
 
 
-# 16: the network's LSTM; 3: 12 gates, so libm takes each step's last four exps; 20: one block of
-# eight running sums backward and four single ones.
-@pytest.mark.parametrize("hidden", [16, 3, 20])
-def test_forward_and_backward_give_the_scalar_loops_bits(hidden):
+# 16: the network's LSTM (the vector step; "strided" rows take the loops instead); 3: 12 gates, so libm
+# takes each step's last four exps; 20: one block of eight running sums backward and four single ones.
+@pytest.mark.parametrize("hidden, rows", [(16, "contiguous"), (16, "strided"), (3, "contiguous"),
+                                          (20, "contiguous")])
+def test_forward_and_backward_give_the_scalar_loops_bits(hidden, rows):
     rng = np.random.default_rng(hidden)
     lengths = np.array([128, 57, 1])
     xg = rng.normal(0, 3.0, (3, 128, 4 * hidden)).astype(np.float32)
+    xg[0, 5:9, :] = rng.choice([-300.0, -95.0, 95.0, 300.0], (4, 4 * hidden))  # exp's edges: 0, subnormal, inf
     w_hh = rng.normal(0, 1.0, (4 * hidden, hidden)).astype(np.float32)
     dh = rng.normal(0, 1.0, (3, 128, hidden)).astype(np.float32)
+
+    def buffer(n):
+        if rows == "strided":
+            return np.full((3, 128, 2 * n), 7.0, np.float32)[:, :, ::2]
+        return np.full((3, 128, n), 7.0, np.float32)
+
     runs = []
     for forward, backward in ((lstm_forward, lstm_backward), (_scalar_lstm_forward, _scalar_lstm_backward)):
-        bufs = [np.full((3, 128, n), 7.0, np.float32) for n in (hidden, hidden, 4 * hidden, hidden)]
+        bufs = [buffer(n) for n in (hidden, hidden, 4 * hidden, hidden)]
         forward(xg, w_hh, lengths, *bufs)
-        dgates = np.full((3, 128, 4 * hidden), 7.0, np.float32)  # rows past a length stay untouched
+        dgates = buffer(4 * hidden)  # rows past a length stay untouched
         backward(dh, w_hh, lengths, bufs[1], bufs[2], bufs[3], dgates)
         runs.append(bufs + [dgates])
     for name, fast, plain in zip(("h", "c", "acts", "tanh_c", "dgates"), *runs):
-        assert _equal(fast, plain), name
+        assert _equal(np.ascontiguousarray(fast), np.ascontiguousarray(plain)), name

@@ -152,36 +152,54 @@ def _dynamic_backward(dout, feats, hid, w1, w2, g_w1, g_b1, g_w2, g_b2, train_dy
     """
     n_rows, width = hid.shape
     features = feats.shape[1]
+    # The loops below are written without branches on the data (selects, the flags tested outside the
+    # loops, every unit's row at once when all are live): a ReLU pattern that changes from row to row
+    # mispredicted, and a fresh network's step took 3-4x longer. The sums keep their order (r ascending).
+    zero = np.float32(0.0)
     live = np.zeros(width, np.bool_)
     for r in range(n_rows):
         for j in range(width):
-            if hid[r, j] > 0:
-                live[j] = True
+            live[j] |= hid[r, j] > 0
     units = np.flatnonzero(live)
     n_live = units.shape[0]
     dhid = np.empty((n_rows, n_live), np.float32)
     if train_dynamic:
-        g_b1[:] = np.float32(0.0)
+        g_b1[:] = zero
     # (numba's np.sum(axis=0) is ~6x slower than summing in the loop that makes the rows)
-    for r in range(n_rows):
-        for q in range(n_live):
-            j = units[q]
-            d = dout[r] * w2[j] if hid[r, j] > 0 else np.float32(0.0)
-            dhid[r, q] = d
+    if n_live == width:
+        for r in range(n_rows):
+            dout_r, hid_r, dhid_r = dout[r], hid[r], dhid[r]
+            for j in range(width):
+                dhid_r[j] = dout_r * w2[j] if hid_r[j] > 0 else zero
             if train_dynamic:
-                g_b1[j] += d
+                for j in range(width):
+                    g_b1[j] += dhid_r[j]
+    else:
+        for r in range(n_rows):
+            dout_r = dout[r]
+            for q in range(n_live):
+                j = units[q]
+                dhid[r, q] = dout_r * w2[j] if hid[r, j] > 0 else zero
+            if train_dynamic:
+                for q in range(n_live):
+                    g_b1[units[q]] += dhid[r, q]
     if train_dynamic:
         g_w2[:] = np.dot(hid.T, dout)
         g_b2[0] = np.sum(dout)
-        g_w1[:, :] = np.float32(0.0)
-        if n_live:
-            live_grad = np.dot(dhid.T, feats)
-            for q in range(n_live):
-                g_w1[units[q]] = live_grad[q]
+        if n_live == width:
+            g_w1[:, :] = np.dot(dhid.T, feats)
+        else:
+            g_w1[:, :] = np.float32(0.0)
+            if n_live:
+                live_grad = np.dot(dhid.T, feats)
+                for q in range(n_live):
+                    g_w1[units[q]] = live_grad[q]
     if not need_dfeats:
         return np.empty((0, 0), np.float32)
     if n_live == 0:
         return np.zeros((n_rows, features), np.float32)
+    if n_live == width:
+        return np.dot(dhid, w1)
     w_live = np.empty((n_live, features), np.float32)
     for q in range(n_live):
         w_live[q] = w1[units[q]]
@@ -278,9 +296,9 @@ def network_step(x, lengths, rows, y, grad_scale, n_current, previous_out, lwf, 
     g_blin[:] = np.float32(0.0)
     for r in range(n_rows):
         for j in range(features):
-            if feats[r, j] <= 0:
-                dfeats[r, j] = np.float32(0.0)
-            g_blin[j] += dfeats[r, j]
+            d = np.float32(0.0) if feats[r, j] <= 0 else dfeats[r, j]  # a select, as above
+            dfeats[r, j] = d
+            g_blin[j] += d
     g_lin[:, :] = np.dot(dfeats.T, h_rows)
     # Through time.
     dh_rows = np.dot(dfeats, w_lin)

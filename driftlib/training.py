@@ -543,8 +543,8 @@ def run_phase(net: DriftNet, current: Batches, *, epochs: int, train: str, optim
 def load_kernels(input_channels: int = 1) -> float:
     """Compile (first run) or load from numba's cache every kernel of the fast engine; seconds taken.
 
-    The first fast phase of a process pays this (about 1 s from the cache,
-    about 20 s to compile after a fresh clone); a benchmark calls it first so
+    The first fast phase of a process pays this (1-3 s from the cache,
+    20-50 s to compile after a fresh clone); a benchmark calls it first so
     that its timings are the training's.
     """
     import time

@@ -10,7 +10,10 @@ two kernels are what is left: per time step a 64x16 matrix-vector product
 and the gate non-linearities, in PyTorch's gate order (input, forget, cell,
 output) and from a zero state, as ``nn.LSTM`` does for an unbatched input.
 The forward's 80 exponentials per step are taken eight at a time by
-:mod:`driftlib.vector_exp`, with libm's bits.
+:mod:`driftlib.vector_exp`, with libm's bits. For 16 hidden units with
+contiguous rows (the network's case) each time step runs as one vector
+intrinsic of :mod:`driftlib.lstm_vector_step`, with the same arithmetic in
+the same order; the loops below serve every other case.
 
 Sequences of one call may have different lengths (a recording's last
 minibatch is shorter); rows past a sequence's length are left untouched

@@ -130,7 +130,7 @@ def _reproduce(args) -> int:
                              out_dir=args.out, only=tuple(args.only or ()), methods=args.methods,
                              **({"data_dir": args.data} if args.data else {}),
                              **({"public_data_dir": args.public_data} if args.public_data else {}),
-                             cluster=args.cluster)
+                             cluster=args.cluster, workers=args.workers)
     try:
         reproduce(config)
     except ValueError as err:
@@ -338,6 +338,9 @@ def main(argv=None) -> int:
     rep.add_argument("--cluster", default=None,
                      help="address of a running Dask distributed scheduler (tcp://host:8786) to run the "
                           "benchmark and comparison trials on (default: local processes)")
+    rep.add_argument("--workers", type=POSITIVE_INT, default=None,
+                     help="local processes of the benchmark and comparison grids "
+                          "(default: every core this process may use)")
     rep.set_defaults(func=_reproduce)
 
     from .reproduce import ROOT
@@ -346,7 +349,8 @@ def main(argv=None) -> int:
     bench.add_argument("--data", type=_study_folder, default=ROOT / "data" / "default")
     bench.add_argument("--json", action="store_true", help="print one JSON line")
     bench.add_argument("--trials", type=POSITIVE_INT, default=5)
-    bench.add_argument("--workers", type=POSITIVE_INT, default=2)
+    bench.add_argument("--workers", type=POSITIVE_INT, default=None,
+                       help="the grid's local processes (default: every core this process may use)")
     bench.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     bench.add_argument("--no-grid", action="store_true", help="skip the full grid (minutes)")
     bench.add_argument("--compare-plain", action="store_true",
@@ -364,7 +368,8 @@ def main(argv=None) -> int:
                          "are at 30 Hz, scaled to each study's sample_rate_hz)")
     sw.add_argument("--methods", type=_methods, default="all", help="'all' (default) or comma-separated registered names")
     sw.add_argument("--trials", type=POSITIVE_INT, default=1)
-    sw.add_argument("--workers", type=POSITIVE_INT, default=2, help="local processes (without --cluster)")
+    sw.add_argument("--workers", type=POSITIVE_INT, default=None,
+                    help="local processes, without --cluster (default: every core this process may use)")
     sw.add_argument("--cluster", default=None, help="address of a running Dask distributed scheduler")
     sw.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
     sw.add_argument("--out", type=Path, required=True, help="CSV of the tidy results table")

@@ -35,7 +35,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from .benchmark import GridConfig, configure_torch, run_grid
+from .benchmark import GridConfig, available_cores, configure_torch, run_grid
 from .hysteresis import ensure_base
 from .kernels import blas_kernels, cpu_name
 from .live import inference_benchmark
@@ -144,13 +144,15 @@ def _compiled_step(net, x, y, replay: bool):
     return step
 
 
-def bench(data_dir: Path, trials: int = 5, workers: int = 2, grid: bool = True,
+def bench(data_dir: Path, trials: int = 5, workers: int | None = None, grid: bool = True,
           compare_plain: bool = False, seed: int = 0, methods=("all",), smoke: bool = False) -> dict:
     """Run the timings; return them as a dict (seconds, unless a key says otherwise).
 
     ``smoke``: tiny epoch counts (for tests; the figures then mean nothing).
+    ``workers``: the grid's processes (None: every core, as :class:`GridConfig`).
     """
     configure_torch()
+    workers = available_cores() if workers is None else workers
     study = load_study(data_dir)
     ensure_base(study)
     config = (TrainingConfig().smoke() if smoke else TrainingConfig()).at_sample_rate(study.meta.sample_rate_hz)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import os
 import queue as queue_module
 import sys
 import time
@@ -35,8 +36,35 @@ from . import metrics
 from .methods import PAPER_METHODS, get_method, resolve
 from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, random_init_rmse
 
-__all__ = ["GridConfig", "GridResult", "GridProgress", "run_trial", "execute_trials", "run_grid", "run_or_load",
+__all__ = ["available_cores", "default_jobs_per_trial", "GridConfig", "GridResult", "GridProgress", "run_trial", "execute_trials", "run_grid", "run_or_load",
            "configure_torch", "stderr_line"]
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the OS has one), at least 1.
+
+    The default number of a grid's or a sweep's local processes: each runs
+    on one thread, so one per core.
+    """
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # macOS and Windows have no affinity call
+        return max(1, os.cpu_count() or 1)
+
+
+def default_jobs_per_trial(workers: int, trials: int) -> int:
+    """How many jobs a trial's methods are split over (:func:`split_methods`): enough for ``workers`` processes.
+
+    At least 2, so that with 5 trials on 2 processes the last trial does not
+    run alone; with more processes than trials, about two jobs per process,
+    so that a long job (``driftlib``'s experts) does not leave the others
+    idle at the end. :func:`split_methods` makes no more jobs than the
+    methods allow.
+
+    >>> default_jobs_per_trial(2, 5), default_jobs_per_trial(16, 5), default_jobs_per_trial(8, 1)
+    (2, 7, 16)
+    """
+    return max(2, -(-2 * workers // trials))
 
 
 @dataclass(frozen=True)
@@ -48,24 +76,33 @@ class GridConfig:
     cluster : address of a running Dask distributed scheduler to send the
         trials to (see :func:`execute_trials`); where trials run does not
         enter the manifest, since it does not change the numbers.
+    workers : local processes; None (the default) is every core this
+        process may run on (:func:`available_cores`).
     jobs_per_trial : each trial's methods are split over this many jobs
         (:func:`split_methods`), so that with 5 trials on 2 processes the
         last trial does not run alone on one core. Each job trains the
         trial's shared models again (seeded the same, so identical); the
-        numbers do not depend on it, and it is not in the manifest.
+        numbers do not depend on it, and it is not in the manifest. None
+        (the default) is :func:`default_jobs_per_trial`: 2 on up to 5
+        processes, more on more cores so that every process has work.
     """
 
     methods: tuple = PAPER_METHODS
     trials: int = 5
     seed: int = 0
-    workers: int = 2
+    workers: int | None = None
     training: TrainingConfig = field(default_factory=TrainingConfig)
     cluster: str | None = None     # a Dask scheduler's address; None: the local process pool
-    jobs_per_trial: int = 2
+    jobs_per_trial: int | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "methods", resolve(self.methods))
+        if self.workers is None:
+            object.__setattr__(self, "workers", available_cores())
         for name in ("trials", "workers", "jobs_per_trial"):
+            if name == "jobs_per_trial" and self.jobs_per_trial is None:
+                workers = 1 if self.cluster else self.workers  # a cluster's size is not known here
+                object.__setattr__(self, "jobs_per_trial", default_jobs_per_trial(workers, self.trials))
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"GridConfig.{name} must be an integer >= 1, got {value!r}")
@@ -255,7 +292,7 @@ def _run_trial_quietly(job: dict):
     return run_trial(**job, progress=lambda message: None)
 
 
-def execute_trials(jobs: list[dict], workers: int = 2, cluster: str | None = None,
+def execute_trials(jobs: list[dict], workers: int | None = None, cluster: str | None = None,
                    tracker: GridProgress | None = None) -> list[dict]:
     """``run_trial(**job)`` for every job, results in the jobs' order.
 
@@ -265,8 +302,10 @@ def execute_trials(jobs: list[dict], workers: int = 2, cluster: str | None = Non
     on that cluster's workers, which must have driftlib installed. Every
     trial is seeded by its seed and number alone, so where it ran does not
     change its numbers. ``tracker`` hears of each method run as it ends
-    (on a cluster: of a trial's runs as the trial ends).
+    (on a cluster: of a trial's runs as the trial ends). ``workers`` None:
+    :func:`available_cores`.
     """
+    workers = available_cores() if workers is None else workers
     if cluster:
         from distributed import Client, as_completed
 
@@ -370,6 +409,9 @@ def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=stderr
              "models_dir": models_dir if trial == 0 else None, "study_meta": study_meta,
              "random_init": k == 0}
             for trial in range(grid.trials) for k, chunk in enumerate(chunks)]
+    where = f"the Dask scheduler at {grid.cluster}" if grid.cluster else \
+        f"{min(grid.workers, len(jobs))} local process{'es' if min(grid.workers, len(jobs)) > 1 else ''}"
+    progress(f"grid: {grid.trials} trials of {len(methods)} methods as {len(jobs)} jobs on {where}")
     tracker = GridProgress(grid.trials, len(methods), len(tasks), progress)
     done = execute_trials(jobs, grid.workers, grid.cluster, tracker)
     parts = [merge_trial_parts(done[t * len(chunks):(t + 1) * len(chunks)], methods)

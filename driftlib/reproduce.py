@@ -42,6 +42,8 @@ class ReproduceConfig:
         (``../shared/data/public`` beside the checkout; skipped where absent).
     cluster : a Dask distributed scheduler's address; the benchmark and
         comparison notebooks send their trials there (None: local processes).
+    workers : the local processes of those notebooks' grids (None: every
+        core this process may use, :func:`driftlib.benchmark.available_cores`).
     """
 
     data_dir: Path = ROOT / "data" / "default"
@@ -53,6 +55,7 @@ class ReproduceConfig:
     only: tuple = ()
     public_data_dir: Path = ROOT.parent / "shared" / "data" / "public"
     cluster: str | None = None
+    workers: int | None = None
 
 
 def peak_rss_mb() -> float:
@@ -133,7 +136,8 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
         (out / sub).mkdir(parents=True, exist_ok=True)
     params = {"DATA_DIR": str(Path(config.data_dir).resolve()), "OUT_DIR": str(out),
               "SEED": config.seed, "SMOKE": config.smoke, "TRIALS": config.trials, "METHODS": methods,
-              "PUBLIC_DATA_DIR": str(Path(config.public_data_dir).resolve()), "CLUSTER": config.cluster}
+              "PUBLIC_DATA_DIR": str(Path(config.public_data_dir).resolve()), "CLUSTER": config.cluster,
+              "WORKERS": config.workers}
     # The kernel imports driftlib from this checkout, whatever its working folder.
     os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     done: list[tuple[str, float]] = []

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .benchmark import GridProgress, execute_trials, stderr_line
+from .benchmark import GridProgress, available_cores, execute_trials, stderr_line
 from .hysteresis import ensure_base
 from .methods import get_method, resolve
 from .strategies import Task, TrainingConfig
@@ -69,15 +69,19 @@ class SweepConfig:
     trainings: dict = field(default_factory=lambda: {"paper": TrainingConfig()})
     methods: tuple = ("all",)
     trials: int = 1
-    workers: int = 2
+    workers: int | None = None      # local processes; None: every core (benchmark.available_cores)
     cluster: str | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "methods", resolve(self.methods))
         if not self.studies or not self.seeds or not self.trainings:
             raise ValueError("a sweep needs at least one study, one seed and one training setting")
-        if isinstance(self.trials, bool) or not isinstance(self.trials, int) or self.trials < 1:
-            raise ValueError(f"SweepConfig.trials must be an integer >= 1, got {self.trials!r}")
+        if self.workers is None:
+            object.__setattr__(self, "workers", available_cores())
+        for name in ("trials", "workers"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"SweepConfig.{name} must be an integer >= 1, got {value!r}")
 
 
 def run_sweep(config: SweepConfig, progress=stderr_line) -> pd.DataFrame:

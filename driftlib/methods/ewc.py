@@ -47,7 +47,7 @@ class EWC(ContinualMethod):
 
     penalty_weight : lambda, in deg^-2 relative to the MSE in deg^2 (the
         Fisher is in deg^2 per unit parameter^2). The default was chosen on
-        the twin's training recordings only (README, "Field baselines").
+        the twin's training recordings only (README, "Results on the embedded default study").
     """
 
     penalty_weight: float = 100.0

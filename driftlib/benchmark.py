@@ -19,6 +19,7 @@ not depend on ``workers``.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import multiprocessing
 import os
@@ -36,7 +37,7 @@ from . import metrics
 from .methods import PAPER_METHODS, get_method, resolve
 from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, random_init_rmse
 
-__all__ = ["available_cores", "default_jobs_per_trial", "GridConfig", "GridResult", "GridProgress", "run_trial", "execute_trials", "run_grid", "run_or_load",
+__all__ = ["code_sha256", "tasks_sha256", "available_cores", "default_jobs_per_trial", "GridConfig", "GridResult", "GridProgress", "run_trial", "execute_trials", "run_grid", "run_or_load",
            "configure_torch", "stderr_line"]
 
 
@@ -65,6 +66,32 @@ def default_jobs_per_trial(workers: int, trials: int) -> int:
     (2, 7, 16)
     """
     return max(2, -(-2 * workers // trials))
+
+
+def code_sha256() -> str:
+    """SHA-256 of driftlib's Python source files (their paths and bytes, in path order).
+
+    Part of a grid's manifest: any edit to the package makes a saved grid
+    stale, whatever its version string says.
+    """
+    package = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def tasks_sha256(tasks) -> str:
+    """SHA-256 of the tasks' experiments and recordings (every array's dtype, shape and bytes, in order)."""
+    digest = hashlib.sha256()
+    for task in tasks:
+        digest.update(str(task.experiment).encode() + b"\0")
+        for values in (task.train_voltage_v, task.train_angle_deg, task.test_voltage_v, task.test_angle_deg):
+            values = np.ascontiguousarray(values)
+            digest.update(f"{values.dtype.str}{values.shape}".encode())
+            digest.update(values.tobytes())
+    return digest.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -107,19 +134,24 @@ class GridConfig:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"GridConfig.{name} must be an integer >= 1, got {value!r}")
 
-    def manifest(self, experiments) -> dict:
-        """What determines a grid's numbers (see :func:`run_or_load`).
+    def manifest(self, tasks) -> dict:
+        """What determines a grid's numbers on ``tasks`` (see :func:`run_or_load`).
 
         The methods' own settings enter through their ``repr`` (a method's
-        dataclass fields, e.g. EWC's penalty weight), the code through
-        driftlib's version.
+        dataclass fields, e.g. EWC's penalty weight); the code through a
+        hash of driftlib's source files (:func:`code_sha256`), so that an
+        edit to a method or to the training makes a saved grid stale; the
+        recordings through a hash of the tasks' arrays
+        (:func:`tasks_sha256`), so that a study regenerated or re-imported
+        under the same experiment names does too. A method defined outside
+        driftlib (a notebook's, a script's) enters by its settings only.
         """
         from . import __version__
 
         return {"methods": list(self.methods), "trials": self.trials, "seed": self.seed,
-                "training": asdict(self.training), "experiments": list(experiments),
+                "training": asdict(self.training), "experiments": [t.experiment for t in tasks],
                 "method_settings": {m: repr(get_method(m)) for m in self.methods},
-                "driftlib": __version__}
+                "driftlib": __version__, "code_sha256": code_sha256(), "data_sha256": tasks_sha256(tasks)}
 
 
 @dataclass
@@ -424,21 +456,28 @@ def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=stderr
     predictions = pd.concat([df for p in parts for df in p["predictions"]], ignore_index=True)
     experiments = [t.experiment for t in tasks]
     return GridResult(frames["results"], predictions, frames["losses"], frames["gate"],
-                      frames["timings"], experiments, grid.manifest(experiments))
+                      frames["timings"], experiments, grid.manifest(tasks))
 
 
 def run_or_load(tasks: list[Task], grid: GridConfig, tables_dir: str | Path, progress=stderr_line) -> GridResult:
     """The grid saved in ``tables_dir`` if it was run with the same settings, else run and save it.
 
-    "The same settings" is the manifest: methods, trials, seed, every
-    training setting and the task order. The comparison notebook uses this
-    to reuse the benchmark notebook's grid on the default study.
+    "The same settings" is the manifest (:meth:`GridConfig.manifest`):
+    methods and their settings, trials, seed, every training setting, the
+    task order, and hashes of driftlib's code and of the recordings. The
+    comparison notebook uses this to reuse the benchmark notebook's grid on
+    the default study. A saved grid that differs is run again, and
+    ``progress`` says which entries differ.
     """
     folder = Path(tables_dir)
-    wanted = json.loads(json.dumps(grid.manifest([t.experiment for t in tasks])))
-    if (folder / "grid.json").is_file() and json.loads((folder / "grid.json").read_text()) == wanted:
-        progress(f"reusing the grid saved in {folder}")
-        return GridResult.load(folder)
+    wanted = json.loads(json.dumps(grid.manifest(tasks)))
+    if (folder / "grid.json").is_file():
+        saved = json.loads((folder / "grid.json").read_text())
+        if saved == wanted:
+            progress(f"reusing the grid saved in {folder}")
+            return GridResult.load(folder)
+        changed = sorted(k for k in wanted.keys() | saved.keys() if saved.get(k) != wanted.get(k))
+        progress(f"not reusing the grid saved in {folder}: its {', '.join(changed)} differ; running it again")
     result = run_grid(tasks, grid, progress)
     result.save(folder)
     return result

@@ -42,13 +42,13 @@ def test_a_saved_grid_is_reused_only_with_the_same_settings(small_study, tmp_pat
     said = []
     first = run_or_load(tasks, grid, tmp_path, progress=said.append)
     again = run_or_load(tasks, grid, tmp_path, progress=said.append)
-    assert any("reusing" in m for m in said)
+    assert any(m.startswith("reusing") for m in said)
     pd.testing.assert_frame_equal(first.results, again.results)
     said.clear()
     other = GridConfig(methods=("baseline", "rezero"), trials=1, workers=1, seed=1,
                        training=TrainingConfig().smoke())
     changed = run_or_load(tasks, other, tmp_path, progress=said.append)
-    assert not any("reusing" in m for m in said)
+    assert not any(m.startswith("reusing") for m in said)
     assert not np.array_equal(changed.results.value, first.results.value)
     # A method's own setting is part of the manifest too.
     from driftlib.methods import register
@@ -57,9 +57,31 @@ def test_a_saved_grid_is_reused_only_with_the_same_settings(small_study, tmp_pat
     try:
         said.clear()
         run_or_load(tasks, other, tmp_path, progress=said.append)
-        assert not any("reusing" in m for m in said)
+        assert not any(m.startswith("reusing") for m in said)
     finally:
         register(ReZero(), replace=True)
+
+
+def test_a_saved_grid_is_stale_when_the_recordings_or_the_code_change(small_study, tmp_path, monkeypatch):
+    import driftlib.benchmark as benchmark
+
+    tasks = Task.from_study(load_study(small_study))
+    grid = GridConfig(methods=("baseline",), trials=1, workers=1, training=TrainingConfig().smoke())
+    run_or_load(tasks, grid, tmp_path, progress=lambda m: None)
+    # The same experiment names over other recordings (a study regenerated in place): run again.
+    moved = [Task(t.experiment, t.train_voltage_v + 0.01, t.train_angle_deg, t.test_voltage_v + 0.01,
+                  t.test_angle_deg) for t in tasks]
+    said = []
+    run_or_load(moved, grid, tmp_path, progress=said.append)
+    assert any(m.startswith("not reusing") and "data_sha256" in m for m in said), said
+    assert benchmark.tasks_sha256(moved) != benchmark.tasks_sha256(tasks)
+    # An edit to driftlib's code, which its version string does not show: run again.
+    monkeypatch.setattr(benchmark, "code_sha256", lambda: "edited")
+    said.clear()
+    run_or_load(moved, grid, tmp_path, progress=said.append)
+    assert any(m.startswith("not reusing") and "code_sha256" in m for m in said), said
+    monkeypatch.undo()
+    assert benchmark.code_sha256() == benchmark.code_sha256() and len(benchmark.code_sha256()) == 64
 
 
 def test_missing_public_recordings_are_left_out_with_a_reason(tmp_path, small_study):

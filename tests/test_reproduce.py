@@ -49,6 +49,8 @@ def test_smoke_reproduce_writes_the_report(small_study, tmp_path):
     # The grids' progress inside the notebooks reaches the terminal, one line per method run.
     grid_lines = [line for line in run.stderr.splitlines() if line.startswith("grid ")]
     assert len(grid_lines) >= 2 * len(method_names()) and "min left" in grid_lines[-1]
+    # The comparison notebook reads the benchmark notebook's grid of the default study instead of running it again.
+    assert "reusing the grid saved in" in run.stderr
     assert "peak resident memory" in run.stdout
     for nb in notebooks():
         assert (out / "notebooks" / nb.name).is_file()

@@ -37,8 +37,9 @@ from . import metrics
 from .methods import PAPER_METHODS, get_method, resolve
 from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, random_init_rmse
 
-__all__ = ["code_sha256", "tasks_sha256", "available_cores", "default_jobs_per_trial", "GridConfig", "GridResult", "GridProgress", "run_trial", "execute_trials", "run_grid", "run_or_load",
-           "configure_torch", "stderr_line"]
+__all__ = ["GridConfig", "GridResult", "GridProgress", "run_trial", "execute_trials", "run_grid", "run_or_load",
+           "configure_torch", "stderr_line", "available_cores", "default_jobs_per_trial", "code_sha256",
+           "tasks_sha256"]
 
 
 def available_cores() -> int:

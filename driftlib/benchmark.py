@@ -38,8 +38,8 @@ from .methods import PAPER_METHODS, get_method, resolve
 from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, random_init_rmse
 
 __all__ = ["GridConfig", "GridResult", "GridProgress", "run_trial", "execute_trials", "run_grid", "run_or_load",
-           "configure_torch", "stderr_line", "available_cores", "default_jobs_per_trial", "code_sha256",
-           "tasks_sha256"]
+           "configure_torch", "stderr_line", "available_cores", "default_jobs_per_trial", "cluster_threads",
+           "code_sha256", "tasks_sha256"]
 
 
 def available_cores() -> int:
@@ -112,7 +112,9 @@ class GridConfig:
         trial's shared models again (seeded the same, so identical); the
         numbers do not depend on it, and it is not in the manifest. None
         (the default) is :func:`default_jobs_per_trial`: 2 on up to 5
-        processes, more on more cores so that every process has work.
+        processes, more on more cores so that every process has work; with
+        a ``cluster``, for the threads of its workers, asked when the grid
+        runs (it stays None here).
     """
 
     methods: tuple = PAPER_METHODS
@@ -129,8 +131,9 @@ class GridConfig:
             object.__setattr__(self, "workers", available_cores())
         for name in ("trials", "workers", "jobs_per_trial"):
             if name == "jobs_per_trial" and self.jobs_per_trial is None:
-                workers = 1 if self.cluster else self.workers  # a cluster's size is not known here
-                object.__setattr__(self, "jobs_per_trial", default_jobs_per_trial(workers, self.trials))
+                if self.cluster:  # its size is asked when the grid runs (run_grid)
+                    continue
+                object.__setattr__(self, "jobs_per_trial", default_jobs_per_trial(self.workers, self.trials))
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"GridConfig.{name} must be an integer >= 1, got {value!r}")
@@ -373,6 +376,14 @@ def execute_trials(jobs: list[dict], workers: int | None = None, cluster: str | 
     return [run_trial(**job, progress=lambda message: None, events=tracker) for job in jobs]
 
 
+def cluster_threads(cluster: str) -> int:
+    """The threads of every worker of the Dask scheduler at ``cluster`` (at least 1)."""
+    from distributed import Client
+
+    with Client(cluster, timeout="10s") as client:
+        return max(1, sum(client.nthreads().values()))
+
+
 def _method_seconds(part: dict) -> dict:
     """Seconds each method of a finished trial took, from its timings rows."""
     seconds: dict = {}
@@ -437,14 +448,17 @@ def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=stderr
     if models_dir is not None and study_meta is None:
         raise ValueError("saving the models (models_dir) needs the study's metadata (study_meta)")
     methods = tuple(get_method(m) for m in grid.methods)
-    chunks = split_methods(methods, grid.jobs_per_trial)
+    per_trial = grid.jobs_per_trial or default_jobs_per_trial(cluster_threads(grid.cluster), grid.trials)
+    chunks = split_methods(methods, per_trial)
     jobs = [{"tasks": tasks, "methods": chunk, "config": grid.training, "trial": trial, "seed": grid.seed,
              "models_dir": models_dir if trial == 0 else None, "study_meta": study_meta,
              "random_init": k == 0}
             for trial in range(grid.trials) for k, chunk in enumerate(chunks)]
+    plural = lambda n, word, suffix="s": f"{n} {word}{suffix if n != 1 else ''}"
     where = f"the Dask scheduler at {grid.cluster}" if grid.cluster else \
-        f"{min(grid.workers, len(jobs))} local process{'es' if min(grid.workers, len(jobs)) > 1 else ''}"
-    progress(f"grid: {grid.trials} trials of {len(methods)} methods as {len(jobs)} jobs on {where}")
+        f"{plural(min(grid.workers, len(jobs)), 'local process', 'es')}"
+    progress(f"grid: {plural(grid.trials, 'trial')} of {plural(len(methods), 'method')} as "
+             f"{plural(len(jobs), 'job')} on {where}")
     tracker = GridProgress(grid.trials, len(methods), len(tasks), progress)
     done = execute_trials(jobs, grid.workers, grid.cluster, tracker)
     parts = [merge_trial_parts(done[t * len(chunks):(t + 1) * len(chunks)], methods)

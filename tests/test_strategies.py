@@ -84,7 +84,7 @@ def test_a_grid_uses_every_core_unless_told_and_splits_its_trials_to_keep_them_b
     assert (grid.workers, grid.jobs_per_trial) == (16, 7)  # 35 jobs: about two per process
     assert (GridConfig(trials=5, workers=2).jobs_per_trial, GridConfig(trials=5, workers=6).jobs_per_trial) == (2, 3)
     assert GridConfig(trials=5, workers=16, jobs_per_trial=1).jobs_per_trial == 1  # a given split is kept
-    assert GridConfig(trials=5, cluster="tcp://127.0.0.1:1").jobs_per_trial == 2  # a cluster's size is unknown
+    assert GridConfig(trials=5, cluster="tcp://127.0.0.1:1").jobs_per_trial is None  # asked of it when run
     for bad in ({"workers": 0}, {"trials": 0}, {"jobs_per_trial": 0}, {"workers": 2.5}, {"trials": "5"}):
         with pytest.raises(ValueError, match=f"GridConfig.{next(iter(bad))} must be an integer >= 1"):
             GridConfig(**bad)

@@ -5,8 +5,9 @@ import sys
 import pandas as pd
 import pytest
 
-from driftlib.benchmark import GridProgress
-from driftlib.strategies import TrainingConfig
+from driftlib.benchmark import GridConfig, GridProgress, run_grid
+from driftlib.strategies import Task, TrainingConfig
+from driftlib.study import load_study
 from driftlib.sweep import SweepConfig, default_trainings, parse_setting, run_sweep
 from tests.conftest import ROOT
 
@@ -22,10 +23,20 @@ def test_sweep_on_a_local_dask_cluster_gives_the_local_pool_s_table(small_study)
     local = run_sweep(_config(small_study, workers=2), progress=lambda line: None)
     assert set(local.training) == {"smoke", "shorter"} and set(local.seed) == {0, 1}
     assert set(local.method) == {"tl", "rezero", "random_init"} and set(local.trial) == {0, 1}
+    methods = ("tl", "cl", "finetune", "rezero")
+    grid = dict(methods=methods, trials=1, training=TrainingConfig().smoke())
+    tasks = Task.from_study(load_study(small_study))
+    local_grid = run_grid(tasks, GridConfig(workers=1, **grid), progress=lambda line: None)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
                                   processes=True) as cluster:
         lines = []
         remote = run_sweep(_config(small_study, cluster=cluster.scheduler_address), progress=lines.append)
+        said = []
+        remote_grid = run_grid(tasks, GridConfig(cluster=cluster.scheduler_address, **grid), progress=said.append)
+    # A grid on a cluster splits its trial for the cluster's 2 threads (default_jobs_per_trial(2, 1) = 4 jobs).
+    assert said[0] == f"grid: 1 trial of 4 methods as 4 jobs on the Dask scheduler at {cluster.scheduler_address}"
+    timed = local_grid.results.metric == "train_seconds"
+    pd.testing.assert_frame_equal(local_grid.results[~timed], remote_grid.results[~timed])
     # Every number but the seconds each task took is the same wherever the trial ran.
     timing = local.metric == "train_seconds"
     assert (remote.metric == "train_seconds").equals(timing)

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from .benchmark import GridProgress, available_cores, execute_trials, stderr_line
+from .benchmark import (GridProgress, available_cores, cluster_threads, default_jobs_per_trial,
+                        execute_trials, merge_trial_parts, split_methods, stderr_line)
 from .hysteresis import ensure_base
 from .methods import get_method, resolve
 from .strategies import Task, TrainingConfig
@@ -85,8 +86,17 @@ class SweepConfig:
 
 
 def run_sweep(config: SweepConfig, progress=stderr_line) -> pd.DataFrame:
-    """Every study x training x seed x trial, each trial one job; the tidy table (see module doc)."""
+    """Every study x training x seed x trial; the tidy table (see module doc).
+
+    Each trial's methods are split over jobs as a grid's are
+    (:func:`~driftlib.benchmark.default_jobs_per_trial` for the local
+    processes or the cluster's threads), and merged back; the split does not
+    change a number.
+    """
     methods = tuple(get_method(m) for m in config.methods)
+    combos = len(config.studies) * len(config.trainings) * len(config.seeds) * config.trials
+    threads = cluster_threads(config.cluster) if config.cluster else config.workers
+    chunks = split_methods(methods, default_jobs_per_trial(threads, combos))
     jobs, labels, all_tasks = [], [], []
     for study_path in config.studies:
         study = load_study(study_path)
@@ -96,15 +106,19 @@ def run_sweep(config: SweepConfig, progress=stderr_line) -> pd.DataFrame:
             tasks = Task.from_study(study, training.max_samples)
             for seed in config.seeds:
                 for trial in range(config.trials):
-                    jobs.append({"tasks": tasks, "methods": methods, "config": training, "trial": trial,
-                                 "seed": int(seed), "progress_key": len(jobs)})
+                    key = len(labels)
+                    jobs += [{"tasks": tasks, "methods": chunk, "config": training, "trial": trial,
+                              "seed": int(seed), "progress_key": key, "random_init": k == 0}
+                             for k, chunk in enumerate(chunks)]
                     labels.append((Path(study_path).name, training_name, int(seed)))
                     all_tasks.append(tasks)
-    progress(f"sweep: {len(jobs)} trials of {len(methods)} methods "
+    progress(f"sweep: {len(labels)} trials of {len(methods)} methods "
              f"({len(config.studies)} studies x {len(config.trainings)} settings x {len(config.seeds)} seeds x "
-             f"{config.trials} trials) on {config.cluster or f'{config.workers} local processes'}")
-    tracker = GridProgress(len(jobs), len(methods), len(all_tasks[0]) if all_tasks else 0, progress)
-    parts = execute_trials(jobs, config.workers, config.cluster, tracker)
+             f"{config.trials} trials) as {len(jobs)} jobs on "
+             f"{config.cluster or f'{config.workers} local processes'}")
+    tracker = GridProgress(len(labels), len(methods), len(all_tasks[0]) if all_tasks else 0, progress)
+    done = execute_trials(jobs, config.workers, config.cluster, tracker)
+    parts = [merge_trial_parts(done[k * len(chunks):(k + 1) * len(chunks)], methods) for k in range(len(labels))]
     rows = []
     for (study, training, seed), part in zip(labels, parts):
         rows += [(study, training, seed, *row) for row in part["results"]]

@@ -18,9 +18,17 @@ def _config(small_study, **kwargs):
                        trials=2, **kwargs)
 
 
-def test_sweep_on_a_local_dask_cluster_gives_the_local_pool_s_table(small_study):
+def test_sweep_on_a_local_dask_cluster_gives_the_local_pool_s_table(small_study, monkeypatch):
+    import driftlib.sweep as sweep
+
     distributed = pytest.importorskip("distributed")
     local = run_sweep(_config(small_study, workers=2), progress=lambda line: None)
+    # Each trial's methods run as two jobs here (tl; rezero and the random reference), merged back: as one job.
+    monkeypatch.setattr(sweep, "default_jobs_per_trial", lambda workers, trials: 1)
+    whole = run_sweep(_config(small_study, workers=2), progress=lambda line: None)
+    monkeypatch.undo()
+    timed = local.metric == "train_seconds"
+    pd.testing.assert_frame_equal(local[~timed], whole[~timed])
     assert set(local.training) == {"smoke", "shorter"} and set(local.seed) == {0, 1}
     assert set(local.method) == {"tl", "rezero", "random_init"} and set(local.trial) == {0, 1}
     methods = ("tl", "cl", "finetune", "rezero")

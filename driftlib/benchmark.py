@@ -130,13 +130,13 @@ class GridConfig:
         if self.workers is None:
             object.__setattr__(self, "workers", available_cores())
         for name in ("trials", "workers", "jobs_per_trial"):
-            if name == "jobs_per_trial" and self.jobs_per_trial is None:
-                if self.cluster:  # its size is asked when the grid runs (run_grid)
-                    continue
-                object.__setattr__(self, "jobs_per_trial", default_jobs_per_trial(self.workers, self.trials))
             value = getattr(self, name)
+            if value is None and name == "jobs_per_trial":
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"GridConfig.{name} must be an integer >= 1, got {value!r}")
+        if self.jobs_per_trial is None and not self.cluster:  # a cluster's size is asked by run_grid
+            object.__setattr__(self, "jobs_per_trial", default_jobs_per_trial(self.workers, self.trials))
 
     def manifest(self, tasks) -> dict:
         """What determines a grid's numbers on ``tasks`` (see :func:`run_or_load`).

@@ -17,15 +17,15 @@ from pathlib import Path
 def _number(kind, low=None, strict=True):
     """An argparse type: a finite ``kind`` (int or float) above ``low`` (or at it when not strict)."""
     rule = "" if low is None else (f" > {low:g}" if strict else f" >= {low:g}")
+    expected = f"expected {'an integer' if kind is int else 'a finite number'}{rule}, got "
 
     def parse(text):
         try:
             value = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}{rule}, "
-                                             f"got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"{expected}{text!r}") from None
         if not math.isfinite(value) or (low is not None and (value <= low if strict else value < low)):
-            raise argparse.ArgumentTypeError(f"expected a finite number{rule}, got {text!r}")
+            raise argparse.ArgumentTypeError(f"{expected}{text!r}")
         return value
     return parse
 

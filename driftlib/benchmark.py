@@ -39,7 +39,7 @@ from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, random_i
 
 __all__ = ["GridConfig", "GridResult", "GridProgress", "run_trial", "execute_trials", "run_grid", "run_or_load",
            "configure_torch", "stderr_line", "available_cores", "default_jobs_per_trial", "cluster_threads",
-           "code_sha256", "tasks_sha256"]
+           "trial_chunks", "run_split_trials", "code_sha256", "tasks_sha256"]
 
 
 def available_cores() -> int:
@@ -421,6 +421,29 @@ def split_methods(methods, parts: int) -> list[tuple]:
     return [tuple(sorted(job, key=lambda m: order[m.name])) for job in jobs if job]
 
 
+def trial_chunks(methods, trials: int, workers: int, cluster: str | None = None,
+                 jobs_per_trial: int | None = None) -> list[tuple]:
+    """The jobs each trial's ``methods`` run as (:func:`split_methods`): ``jobs_per_trial``, or
+    :func:`default_jobs_per_trial` for ``workers`` local processes or the ``cluster``'s threads."""
+    if jobs_per_trial is None:
+        jobs_per_trial = default_jobs_per_trial(cluster_threads(cluster) if cluster else workers, trials)
+    return split_methods(methods, jobs_per_trial)
+
+
+def run_split_trials(trials: list[dict], chunks: list[tuple], methods, workers: int, cluster: str | None,
+                     tracker: GridProgress | None) -> list[dict]:
+    """Each trial (:func:`run_trial`'s arguments but ``methods``) run as one job per chunk, merged back.
+
+    The first chunk of a trial also gives the untrained network's rows.
+    Returns one :func:`run_trial` output per trial, in order; the split
+    changes no number.
+    """
+    jobs = [{**trial, "methods": chunk, "random_init": k == 0} for trial in trials for k, chunk in enumerate(chunks)]
+    done = execute_trials(jobs, workers, cluster, tracker)
+    n = len(chunks)
+    return [merge_trial_parts(done[i * n:(i + 1) * n], methods) for i in range(len(trials))]
+
+
 def merge_trial_parts(parts: list[dict], methods) -> dict:
     """The jobs of one trial as one :func:`run_trial` output: rows in ``methods`` order, as one job gives."""
     order = {"random_init": -1, **{m.name: i for i, m in enumerate(methods)}}
@@ -448,21 +471,18 @@ def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=stderr
     if models_dir is not None and study_meta is None:
         raise ValueError("saving the models (models_dir) needs the study's metadata (study_meta)")
     methods = tuple(get_method(m) for m in grid.methods)
-    per_trial = grid.jobs_per_trial or default_jobs_per_trial(cluster_threads(grid.cluster), grid.trials)
-    chunks = split_methods(methods, per_trial)
-    jobs = [{"tasks": tasks, "methods": chunk, "config": grid.training, "trial": trial, "seed": grid.seed,
-             "models_dir": models_dir if trial == 0 else None, "study_meta": study_meta,
-             "random_init": k == 0}
-            for trial in range(grid.trials) for k, chunk in enumerate(chunks)]
+    chunks = trial_chunks(methods, grid.trials, grid.workers, grid.cluster, grid.jobs_per_trial)
+    trials = [{"tasks": tasks, "config": grid.training, "trial": trial, "seed": grid.seed,
+               "models_dir": models_dir if trial == 0 else None, "study_meta": study_meta}
+              for trial in range(grid.trials)]
+    n_jobs = grid.trials * len(chunks)
     plural = lambda n, word, suffix="s": f"{n} {word}{suffix if n != 1 else ''}"
     where = f"the Dask scheduler at {grid.cluster}" if grid.cluster else \
-        f"{plural(min(grid.workers, len(jobs)), 'local process', 'es')}"
+        f"{plural(min(grid.workers, n_jobs), 'local process', 'es')}"
     progress(f"grid: {plural(grid.trials, 'trial')} of {plural(len(methods), 'method')} as "
-             f"{plural(len(jobs), 'job')} on {where}")
+             f"{plural(n_jobs, 'job')} on {where}")
     tracker = GridProgress(grid.trials, len(methods), len(tasks), progress)
-    done = execute_trials(jobs, grid.workers, grid.cluster, tracker)
-    parts = [merge_trial_parts(done[t * len(chunks):(t + 1) * len(chunks)], methods)
-             for t in range(grid.trials)]
+    parts = run_split_trials(trials, chunks, methods, grid.workers, grid.cluster, tracker)
     cols = {"results": ["method", "trial", "task", "metric", "value"],
             "losses": ["method", "trial", "task", "phase", "epoch", "loss"],
             "gate": ["method", "trial", "task", "trained", "min_distance_v"],

@@ -24,8 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .benchmark import (GridProgress, available_cores, cluster_threads, default_jobs_per_trial,
-                        execute_trials, merge_trial_parts, split_methods, stderr_line)
+from .benchmark import GridProgress, available_cores, run_split_trials, stderr_line, trial_chunks
 from .hysteresis import ensure_base
 from .methods import get_method, resolve
 from .strategies import Task, TrainingConfig
@@ -95,9 +94,8 @@ def run_sweep(config: SweepConfig, progress=stderr_line) -> pd.DataFrame:
     """
     methods = tuple(get_method(m) for m in config.methods)
     combos = len(config.studies) * len(config.trainings) * len(config.seeds) * config.trials
-    threads = cluster_threads(config.cluster) if config.cluster else config.workers
-    chunks = split_methods(methods, default_jobs_per_trial(threads, combos))
-    jobs, labels, all_tasks = [], [], []
+    chunks = trial_chunks(methods, combos, config.workers, config.cluster)
+    trials, labels, all_tasks = [], [], []
     for study_path in config.studies:
         study = load_study(study_path)
         ensure_base(study)
@@ -106,19 +104,16 @@ def run_sweep(config: SweepConfig, progress=stderr_line) -> pd.DataFrame:
             tasks = Task.from_study(study, training.max_samples)
             for seed in config.seeds:
                 for trial in range(config.trials):
-                    key = len(labels)
-                    jobs += [{"tasks": tasks, "methods": chunk, "config": training, "trial": trial,
-                              "seed": int(seed), "progress_key": key, "random_init": k == 0}
-                             for k, chunk in enumerate(chunks)]
+                    trials.append({"tasks": tasks, "config": training, "trial": trial, "seed": int(seed),
+                                   "progress_key": len(labels)})
                     labels.append((Path(study_path).name, training_name, int(seed)))
                     all_tasks.append(tasks)
     progress(f"sweep: {len(labels)} trials of {len(methods)} methods "
              f"({len(config.studies)} studies x {len(config.trainings)} settings x {len(config.seeds)} seeds x "
-             f"{config.trials} trials) as {len(jobs)} jobs on "
+             f"{config.trials} trials) as {len(trials) * len(chunks)} jobs on "
              f"{config.cluster or f'{config.workers} local processes'}")
     tracker = GridProgress(len(labels), len(methods), len(all_tasks[0]) if all_tasks else 0, progress)
-    done = execute_trials(jobs, config.workers, config.cluster, tracker)
-    parts = [merge_trial_parts(done[k * len(chunks):(k + 1) * len(chunks)], methods) for k in range(len(labels))]
+    parts = run_split_trials(trials, chunks, methods, config.workers, config.cluster, tracker)
     rows = []
     for (study, training, seed), part in zip(labels, parts):
         rows += [(study, training, seed, *row) for row in part["results"]]

@@ -19,12 +19,12 @@ def _config(small_study, **kwargs):
 
 
 def test_sweep_on_a_local_dask_cluster_gives_the_local_pool_s_table(small_study, monkeypatch):
-    import driftlib.sweep as sweep
+    import driftlib.benchmark as benchmark
 
     distributed = pytest.importorskip("distributed")
     local = run_sweep(_config(small_study, workers=2), progress=lambda line: None)
     # Each trial's methods run as two jobs here (tl; rezero and the random reference), merged back: as one job.
-    monkeypatch.setattr(sweep, "default_jobs_per_trial", lambda workers, trials: 1)
+    monkeypatch.setattr(benchmark, "default_jobs_per_trial", lambda workers, trials: 1)
     whole = run_sweep(_config(small_study, workers=2), progress=lambda line: None)
     monkeypatch.undo()
     timed = local.metric == "train_seconds"

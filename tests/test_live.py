@@ -267,13 +267,13 @@ def test_a_live_session_keeps_its_windows_durations_at_the_models_sample_rate(mo
 
 
 def test_the_held_out_gate_evaluation_takes_its_windows_at_the_studys_rate(tmp_path, monkeypatch):
-    from driftlib import live
+    from driftlib.live import stream_gate
     from driftlib.twin import SCENARIOS, simulate_study, with_sample_rate
 
     simulate_study(with_sample_rate(SCENARIOS["small"], 90.0), seed=3, out=tmp_path)
     windows = []
-    original = live.StreamGate
-    monkeypatch.setattr(live, "StreamGate", lambda refs, window, every: windows.append((window, every))
+    original = stream_gate.StreamGate
+    monkeypatch.setattr(stream_gate, "StreamGate", lambda refs, window, every: windows.append((window, every))
                         or original(refs, window, every))
-    live.evaluate_stream_gate(load_study(tmp_path))
+    stream_gate.evaluate_stream_gate(load_study(tmp_path))
     assert set(windows) == {(600, 90)}  # 200 and 30 samples at 30 Hz

@@ -1,0 +1,48 @@
+"""A live session's settings: how long, how to read the board's counts, when to adapt and route."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["LiveConfig"]
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """How long to run, how to read the counts, and when to adapt.
+
+    seconds : stop after this much stream time (None: until Ctrl-C).
+    zero_counts, pressure_v_per_bar : as :class:`driftlib.recorder.RecorderConfig`.
+    adapt : with a camera, collect one session of labelled samples after an
+        alarm or a board restart and adapt the model on it in the background.
+    max_interp_gap_s : longest camera gap the angle is interpolated across.
+
+    The ``*_samples`` counts are at 30 Hz, the rig's default rate; a
+    :class:`LiveSession` scales them to its model's ``sample_rate_hz``
+    (:meth:`at_sample_rate`), so that they keep their durations.
+    """
+
+    seconds: float | None = None
+    zero_counts: float = 2048
+    pressure_v_per_bar: float = 3.0
+    adapt: bool = True
+    max_interp_gap_s: float = 0.1
+    progress_every_s: float = 0.5
+    gate_window_samples: int = 200
+    gate_check_every_samples: int = 30
+    # A routed model's window: 20 s at 30 Hz, three or more pulses of the rig's programmes
+    # (a signature needs pulses; one pulse cannot tell a staircase's levels apart), routed
+    # from 10 s (two pulses) on; a new route must hold for route_patience checks (3 s).
+    route_window_samples: int = 600
+    route_min_samples: int = 300
+    route_patience: int = 3
+
+    def at_sample_rate(self, sample_rate_hz: float) -> "LiveConfig":
+        """A copy whose sample counts span at ``sample_rate_hz`` what this config's span at 30 Hz.
+
+        >>> LiveConfig().at_sample_rate(60.0).route_window_samples
+        1200
+        """
+        from ..study import rescale_sample_counts
+
+        counts = ("gate_window_samples", "gate_check_every_samples", "route_window_samples", "route_min_samples")
+        return rescale_sample_counts(self, counts, sample_rate_hz)

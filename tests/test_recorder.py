@@ -154,7 +154,13 @@ def test_recorder_live_and_camera_do_not_depend_on_the_emulation():
     import ast
 
     for module in ("recorder", "live", "camera", "serial_reader", "clock", "saved_model"):
-        tree = ast.parse((ROOT / "driftlib" / f"{module}.py").read_text())
-        imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
-        imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
-        assert not any("emulator" in name for name in imported), module
+        package = ROOT / "driftlib" / module
+        files = sorted(package.glob("*.py")) if package.is_dir() else [package.with_suffix(".py")]
+        assert files, module
+        for path in files:
+            tree = ast.parse(path.read_text())
+            imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
+            # `import x` and `from . import x` alike: every imported name
+            imported |= {alias.name for node in ast.walk(tree) if isinstance(node, (ast.Import, ast.ImportFrom))
+                         for alias in node.names}
+            assert not any("emulator" in name for name in imported), path

@@ -1,11 +1,13 @@
 """Which expert of a routed model (``driftlib``) reads the stream, live or replayed from a recording.
 
-Every ``gate_check_every_samples`` the last ``route_window_samples`` of the
-voltage (once ``route_min_samples`` have arrived, and again after a board
-restart) choose the expert (:meth:`driftlib.saved_model.SavedModel.reader`,
-the session signature of :mod:`driftlib.signature`); a new choice that
-holds for ``route_patience`` checks in a row swaps the expert in, its state
-warmed up on the window (another expert's LSTM state means nothing to it).
+Every ``gate_check_every_samples`` (the settings are
+:class:`~driftlib.live.config.LiveConfig`'s) the last ``route_window_samples``
+of the voltage (once ``route_min_samples`` have arrived, and again after a
+board restart) choose the expert
+(:meth:`driftlib.saved_model.SavedModel.reader`, the session signature of
+:mod:`driftlib.signature`); a new choice that holds for ``route_patience``
+checks in a row swaps the expert in, its state warmed up on the window
+(another expert's LSTM state means nothing to it).
 """
 from __future__ import annotations
 

@@ -44,6 +44,16 @@ def _rate_hz(text):
     return value
 
 
+def _experiment_count(text):
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2 (a base and one restart), got {text!r}")
+    return value
+
+
 POSITIVE = _number(float, 0)
 POSITIVE_INT = _number(int, 0)
 NON_NEGATIVE_INT = _number(int, 0, strict=False)
@@ -99,10 +109,6 @@ def _twin(args) -> int:
 
     config = SCENARIOS[args.scenario]
     if args.experiments is not None:
-        if args.experiments < 2:
-            print(f"twin: --experiments must be at least 2 (a base and one restart), got {args.experiments}",
-                  file=sys.stderr)
-            return 2
         config = with_experiments(config, args.experiments)
     if args.sample_rate_hz is not None:
         config = with_sample_rate(config, args.sample_rate_hz)
@@ -300,7 +306,7 @@ def main(argv=None) -> int:
     twin = sub.add_parser("twin", help="simulate a study with the digital twin")
     twin.add_argument("--out", type=Path, required=True, help="study folder to write")
     twin.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
-    twin.add_argument("--experiments", type=int, default=None, help="number of experiments (at least 2)")
+    twin.add_argument("--experiments", type=_experiment_count, default=None, help="number of experiments (at least 2)")
     twin.add_argument("--overwrite", action="store_true", help="replace the study already in --out")
     twin.add_argument("--scenario", default="paper", choices=["paper", "small"])
     twin.add_argument("--sample-rate-hz", type=POSITIVE, default=None,

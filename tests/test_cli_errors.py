@@ -7,7 +7,8 @@ import pytest
 from tests.conftest import ROOT
 
 BAD = [
-    (["twin", "--experiments", "1", "--out", "{tmp}/t"], 2, "at least 2"),
+    (["twin", "--experiments", "1", "--out", "{tmp}/t"], 2, "argument --experiments: expected an integer >= 2"),
+    (["twin", "--experiments", "two", "--out", "{tmp}/t"], 2, "argument --experiments: expected an integer >= 2"),
     (["twin", "--seed", "-3", "--out", "{tmp}/t"], 2, "argument --seed"),
     (["twin", "--out", "{file}"], 1, "is a file"),
     (["record", "--emulate", "--rate-hz", "0", "--seconds", "1", "--out", "{tmp}/r.txt"], 2, "argument --rate-hz"),

@@ -164,8 +164,16 @@ class Task:
     test_angle_deg: np.ndarray
 
     @classmethod
-    def from_study(cls, study, max_samples: int = 1600) -> list["Task"]:
-        """Tasks in the study's task order (base first), first ``max_samples`` rows."""
+    def from_study(cls, study, max_samples: int | None = None) -> list["Task"]:
+        """Tasks in the study's task order (base first), first ``max_samples`` rows.
+
+        None (the default) is :func:`run_config`'s count for the study: the
+        authors' first 1600 rows at 30 Hz, as the same 53 s at the study's
+        ``sample_rate_hz`` (4800 rows at 90 Hz), not 1600 rows whatever the rate.
+        """
+        if max_samples is None:
+            max_samples = TrainingConfig().at_sample_rate(study.meta.sample_rate_hz).max_samples
+
         def rec(frame):
             return study.inputs(frame)[:max_samples], frame["angle_deg"].to_numpy()[:max_samples]
 

@@ -112,6 +112,7 @@ def test_sample_counts_keep_their_durations_at_another_sample_rate(tmp_path):
     config = strategies.run_config(study)
     assert (config.batch_size, config.max_samples) == (384, 4800)
     assert len(Task.from_study(study, config.max_samples)[0].train_angle_deg) == 2400
+    assert len(Task.from_study(study)[0].train_angle_deg) == 2400  # the default is that count, not 1600 rows
     # The config keeps its rate: rescaled again it goes back, and a method's own counts (linear
     # recalibration's one cycle of labels) scale with it.
     assert config.sample_rate_hz == 90.0 and config.at_sample_rate(30.0) == paper

@@ -109,6 +109,143 @@ def check_output(out: Path, overwrite: bool) -> Path:
     return sidecar
 
 
+class _Recording:
+    """The state of one :func:`record` run: samples waiting for their angle, camera frames, clock, gaps.
+
+    A sensor sample is written once the camera frames around it are known
+    (:meth:`resolve`), so samples wait in ``pending`` while the camera lags.
+    """
+
+    def __init__(self, reader, camera, tracker, fh, sidecar: Path, summary: RecordingSummary,
+                 config: RecorderConfig):
+        self.reader, self.camera, self.tracker, self.config = reader, camera, tracker, config
+        self.fh, self.sidecar, self.summary = fh, sidecar, summary
+        self.lsb = ADC_REFERENCE_V / 2 ** ADC_BITS
+        self.pending = []          # sensor samples waiting for their angle: (t_s, volts, bar)
+        self.last_cam_t, self.last_cam_angle = None, float("nan")  # newest camera frame (recording clock)
+        self.valid_t, self.valid_a = [], []  # frames with both markers, trimmed as samples are written
+        self.clock = BoardClock()  # micros() wraps and board restarts, on the recording clock
+        self.integral = 0.0
+        self.prev = None           # (t_s, volts) of the last written row
+        self.gap_start, self.gap_samples = None, 0
+        self.latest_sensor_t = -np.inf
+        self.camera_done = False
+        self.last_print = 0.0
+        self.host_start = time.monotonic()
+
+    def update_summary(self) -> None:
+        st, summary = self.reader.stats, self.summary
+        summary.rate_hz, summary.firmware_version = st.rate_hz, st.firmware_version
+        summary.samples_dropped, summary.checksum_errors = st.dropped_samples, st.checksum_errors
+        summary.parse_errors, summary.overlong_lines = st.parse_errors, st.overlong_lines
+        summary.inconsistent_frames = st.inconsistent_frames
+        summary.garbage_bytes = st.garbage_bytes
+        summary.disconnects = [[d.down_s, d.up_s, d.attempts] for d in self.reader.disconnects]
+        summary.seconds_recorded = max(float(self.latest_sensor_t), 0.0)
+
+    def emit(self, t, v, p, angle, raw_angle) -> None:
+        """One row of the study format, flushed; the voltage's integral carried on (trapezoids)."""
+        if self.prev is not None:
+            self.integral += 0.5 * (v + self.prev[1]) * (t - self.prev[0])
+        self.prev = (t, v)
+        self.fh.write(format_row((round(t, 6), round(p, 5), round(self.integral, 6), round(v, 6),
+                                  round(angle, 6), round(raw_angle, 6), 0.0)))
+        self.fh.flush()
+        self.summary.samples_written += 1
+
+    def resolve(self, final=False) -> None:
+        """Write (or give up on) every pending sample whose bracketing frames are known."""
+        valid_t, valid_a, summary = self.valid_t, self.valid_a, self.summary
+        while self.pending:
+            t, v, p = self.pending[0]
+            # Valid frames older than the one just before t are never needed again.
+            while len(valid_t) > 1 and valid_t[1] <= t:
+                valid_t.pop(0)
+                valid_a.pop(0)
+            before = bool(valid_t) and valid_t[0] <= t
+            after = next((k for k, tc in enumerate(valid_t) if tc >= t), None)
+            if after is None and not final:
+                # No good frame at or after t yet: wait, unless the camera is
+                # already past the longest gap we would bridge.
+                if self.last_cam_t is None or self.last_cam_t - t <= self.config.max_interp_gap_s:
+                    return
+            self.pending.pop(0)
+            ok = before and after is not None and \
+                valid_t[after] - valid_t[0] <= self.config.max_interp_gap_s
+            if ok:
+                t0, t1 = valid_t[0], valid_t[after]
+                w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+                angle = (1 - w) * valid_a[0] + w * valid_a[after]
+                if self.gap_start is not None:
+                    summary.angle_gaps.append([self.gap_start, t, self.gap_samples])
+                    self.gap_start, self.gap_samples = None, 0
+                self.emit(t, v, p, angle, valid_a[0])
+            else:
+                summary.samples_without_angle += 1
+                self.gap_start = t if self.gap_start is None else self.gap_start
+                self.gap_samples += 1
+
+    def read_sensor(self, frames) -> None:
+        """The board's new frames onto the recording clock; those inside the recording wait for an angle."""
+        config = self.config
+        for f in frames:
+            if not self.clock.started:
+                self.host_start = time.monotonic()
+            t = self.clock.time_s(f, self.reader.stats.rate_hz)
+            if f.after_restart:
+                last_seq, first_seq = self.reader.stats.restart_seqs[-1]
+                self.summary.restarts.append([t, last_seq, first_seq])
+            if t <= self.latest_sensor_t or t >= config.seconds:
+                self.latest_sensor_t = max(self.latest_sensor_t, t)
+                continue
+            self.latest_sensor_t = t
+            self.pending.append((t, float(counts_to_volts(f.a0, config.zero_counts)),
+                                 f.a1 * self.lsb / config.pressure_v_per_bar))
+
+    def read_camera(self) -> None:
+        """Camera frames up to the newest sensor sample (plus one frame), tracked."""
+        while not self.camera_done and self.clock.started and (
+                self.last_cam_t is None or self.last_cam_t <= self.latest_sensor_t):
+            item = self.camera.read()
+            if item is None:
+                self.camera_done = True
+                break
+            tc, frame = item
+            if self.camera.live:
+                tc -= self.host_start  # monotonic time of the frame -> recording clock
+            obs = self.tracker.update(frame)
+            self.summary.camera_frames += 1
+            self.summary.camera_frames_missing_marker += int(obs.missing)
+            self.last_cam_t, self.last_cam_angle = tc, obs.angle_deg
+            if not np.isnan(obs.angle_deg):
+                self.valid_t.append(tc)
+                self.valid_a.append(obs.angle_deg)
+
+    def report(self, progress) -> None:
+        """Every ``progress_every_s``: the sidecar rewritten and, with ``progress``, one status line."""
+        if time.monotonic() - self.last_print <= self.config.progress_every_s:
+            return
+        self.last_print = time.monotonic()
+        self.update_summary()
+        _write_sidecar(self.sidecar, self.summary)
+        if progress:
+            prev, pending, stats = self.prev, self.pending, self.reader.stats
+            v_now = pending[-1][1] if pending else (prev[1] if prev else float("nan"))
+            print(f"\r{max(self.latest_sensor_t, 0):6.1f}/{self.config.seconds:.0f} s  samples "
+                  f"{self.summary.samples_written}  dropped {stats.dropped_samples}  "
+                  f"restarts {stats.restarts}  V {v_now:+.4f}  "
+                  f"angle {self.last_cam_angle:6.1f} deg", end="", file=sys.stderr, flush=True)
+
+    def finish(self) -> None:
+        """The samples still waiting written or given up, the last gap closed, the sidecar final."""
+        self.resolve(final=True)
+        if self.gap_start is not None:
+            self.summary.angle_gaps.append([self.gap_start, None, self.gap_samples])
+        self.update_summary()
+        self.summary.completed = self.summary.ended == "duration reached"
+        _write_sidecar(self.sidecar, self.summary)
+
+
 def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = RecorderConfig(),
            port_name: str = "", camera_name: str = "", progress=True,
            overwrite: bool = False) -> RecordingSummary:
@@ -123,142 +260,35 @@ def record(reader, camera, tracker, out: str | Path, config: RecorderConfig = Re
     summary = RecordingSummary(port=port_name, camera=camera_name, max_interp_gap_s=config.max_interp_gap_s,
                                start_time_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"))
     _write_sidecar(sidecar, summary)
-    lsb = ADC_REFERENCE_V / 2 ** ADC_BITS
-    pending = []           # sensor samples waiting for their angle: (t_s, volts, bar)
-    last_cam_t, last_cam_angle = None, float("nan")   # newest camera frame (recording clock)
-    valid_t, valid_a = [], []      # frames with both markers, trimmed as samples are written
-    clock = BoardClock()   # micros() wraps and board restarts, on the recording clock
-    integral = 0.0
-    prev = None            # (t_s, volts) of the last written row
-    gap_start, gap_samples = None, 0
-    latest_sensor_t = -np.inf
-    camera_done = False
-    last_print = 0.0
-    host_start = time.monotonic()
-
-    def update_summary():
-        st = reader.stats
-        summary.rate_hz, summary.firmware_version = st.rate_hz, st.firmware_version
-        summary.samples_dropped, summary.checksum_errors = st.dropped_samples, st.checksum_errors
-        summary.parse_errors, summary.overlong_lines = st.parse_errors, st.overlong_lines
-        summary.inconsistent_frames = st.inconsistent_frames
-        summary.garbage_bytes = st.garbage_bytes
-        summary.disconnects = [[d.down_s, d.up_s, d.attempts] for d in reader.disconnects]
-        summary.seconds_recorded = max(float(latest_sensor_t), 0.0)
-
-    with out.open("w") as fh:
-        def emit(t, v, p, angle, raw_angle):
-            nonlocal integral, prev
-            if prev is not None:
-                integral += 0.5 * (v + prev[1]) * (t - prev[0])
-            prev = (t, v)
-            fh.write(format_row((round(t, 6), round(p, 5), round(integral, 6), round(v, 6),
-                                 round(angle, 6), round(raw_angle, 6), 0.0)))
-            fh.flush()
-            summary.samples_written += 1
-
-        def resolve(final=False):
-            """Write (or give up on) every pending sample whose bracketing frames are known."""
-            nonlocal gap_start, gap_samples
-            while pending:
-                t, v, p = pending[0]
-                # Valid frames older than the one just before t are never needed again.
-                while len(valid_t) > 1 and valid_t[1] <= t:
-                    valid_t.pop(0)
-                    valid_a.pop(0)
-                before = bool(valid_t) and valid_t[0] <= t
-                after = next((k for k, tc in enumerate(valid_t) if tc >= t), None)
-                if after is None and not final:
-                    # No good frame at or after t yet: wait, unless the camera is
-                    # already past the longest gap we would bridge.
-                    if last_cam_t is None or last_cam_t - t <= config.max_interp_gap_s:
-                        return
-                pending.pop(0)
-                ok = before and after is not None and \
-                    valid_t[after] - valid_t[0] <= config.max_interp_gap_s
-                if ok:
-                    t0, t1 = valid_t[0], valid_t[after]
-                    w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
-                    angle = (1 - w) * valid_a[0] + w * valid_a[after]
-                    if gap_start is not None:
-                        summary.angle_gaps.append([gap_start, t, gap_samples])
-                        gap_start, gap_samples = None, 0
-                    emit(t, v, p, angle, valid_a[0])
-                else:
-                    summary.samples_without_angle += 1
-                    gap_start = t if gap_start is None else gap_start
-                    gap_samples += 1
-
-        with StopOnInterrupt() as stop:
-            try:
-                while latest_sensor_t < config.seconds and not stop.requested:
-                    frames = reader.read_available()
-                    for f in frames:
-                        if not clock.started:
-                            host_start = time.monotonic()
-                        t = clock.time_s(f, reader.stats.rate_hz)
-                        if f.after_restart:
-                            last_seq, first_seq = reader.stats.restart_seqs[-1]
-                            summary.restarts.append([t, last_seq, first_seq])
-                        if t <= latest_sensor_t or t >= config.seconds:
-                            latest_sensor_t = max(latest_sensor_t, t)
-                            continue
-                        latest_sensor_t = t
-                        pending.append((t, float(counts_to_volts(f.a0, config.zero_counts)),
-                                        f.a1 * lsb / config.pressure_v_per_bar))
-                    # Read camera frames up to the newest sensor sample (plus one frame).
-                    while not camera_done and clock.started and (
-                            last_cam_t is None or last_cam_t <= latest_sensor_t):
-                        item = camera.read()
-                        if item is None:
-                            camera_done = True
-                            break
-                        tc, frame = item
-                        if camera.live:
-                            tc -= host_start  # monotonic time of the frame -> recording clock
-                        obs = tracker.update(frame)
-                        summary.camera_frames += 1
-                        summary.camera_frames_missing_marker += int(obs.missing)
-                        last_cam_t, last_cam_angle = tc, obs.angle_deg
-                        if not np.isnan(obs.angle_deg):
-                            valid_t.append(tc)
-                            valid_a.append(obs.angle_deg)
-                    resolve()
-                    if time.monotonic() - last_print > config.progress_every_s:
-                        last_print = time.monotonic()
-                        update_summary()
-                        _write_sidecar(sidecar, summary)
-                        if progress:
-                            v_now = pending[-1][1] if pending else (prev[1] if prev else float("nan"))
-                            print(f"\r{max(latest_sensor_t, 0):6.1f}/{config.seconds:.0f} s  samples "
-                                  f"{summary.samples_written}  dropped {reader.stats.dropped_samples}  "
-                                  f"restarts {reader.stats.restarts}  V {v_now:+.4f}  "
-                                  f"angle {last_cam_angle:6.1f} deg", end="", file=sys.stderr, flush=True)
-                    if not frames and camera_done and latest_sensor_t < 0:
-                        break
-                summary.ended = "duration reached" if latest_sensor_t >= config.seconds else \
-                    "interrupted" if stop.requested else "stream ended"
-            except KeyboardInterrupt:
-                summary.ended = "interrupted"
-                raise
-            except Exception as err:
-                summary.ended = f"{type(err).__name__}: {err}"
-                raise
-            finally:
-                resolve(final=True)
-                if gap_start is not None:
-                    summary.angle_gaps.append([gap_start, None, gap_samples])
-                update_summary()
-                summary.completed = summary.ended == "duration reached"
-                _write_sidecar(sidecar, summary)
-                fh.close()
-                if summary.samples_written == 0 and not summary.completed:
-                    out.unlink()  # nothing was recorded: leave no empty file to refuse the next try
-                    sidecar.unlink()
-                    if progress:
-                        print(file=sys.stderr)  # end the progress line
-                elif progress:
-                    print(f"\nwrote {summary.samples_written} samples to {out} ({summary.ended})", file=sys.stderr)
+    with out.open("w") as fh, StopOnInterrupt() as stop:
+        rec = _Recording(reader, camera, tracker, fh, sidecar, summary, config)
+        try:
+            while rec.latest_sensor_t < config.seconds and not stop.requested:
+                frames = reader.read_available()
+                rec.read_sensor(frames)
+                rec.read_camera()
+                rec.resolve()
+                rec.report(progress)
+                if not frames and rec.camera_done and rec.latest_sensor_t < 0:
+                    break
+            summary.ended = "duration reached" if rec.latest_sensor_t >= config.seconds else \
+                "interrupted" if stop.requested else "stream ended"
+        except KeyboardInterrupt:
+            summary.ended = "interrupted"
+            raise
+        except Exception as err:
+            summary.ended = f"{type(err).__name__}: {err}"
+            raise
+        finally:
+            rec.finish()
+            fh.close()
+            if summary.samples_written == 0 and not summary.completed:
+                out.unlink()  # nothing was recorded: leave no empty file to refuse the next try
+                sidecar.unlink()
+                if progress:
+                    print(file=sys.stderr)  # end the progress line
+            elif progress:
+                print(f"\nwrote {summary.samples_written} samples to {out} ({summary.ended})", file=sys.stderr)
     stop.raise_if_requested()  # Ctrl-C: everything is written; now let the caller know
     return summary
 

@@ -1,4 +1,4 @@
-"""Command line: ``python -m driftlib {twin,import,reproduce,bench,record,fit,live} ...``.
+"""Command line: ``python -m driftlib {twin,import,reproduce,bench,sweep,fit,live,record} ...``.
 
 Every mistake of the user's ends in one line on stderr: a bad argument with
 exit code 2 (argparse's), a file, port or camera that cannot be used with
@@ -299,7 +299,8 @@ def _bench(args) -> int:
     return bench_main(args)
 
 
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser: one subcommand per task, each bound to its function (``func``)."""
     parser = _Parser(prog="python -m driftlib", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -422,7 +423,11 @@ def main(argv=None) -> int:
     rec.add_argument("--seed", type=NON_NEGATIVE_INT, default=0, help="twin seed (with --emulate)")
     rec.add_argument("--speed", type=POSITIVE, default=1.0, help="emulation pace, x real time")
     rec.set_defaults(func=_record)
+    return parser
 
+
+def main(argv=None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "live" and args.emulate and args.seconds is None:
         args.seconds = 60.0

@@ -240,3 +240,29 @@ def test_grid_results_do_not_depend_on_workers(tasks):
     metrics = set(one.results.metric)
     assert {"rmse", "r2", "bwt", "fwt", "forgetting", "rmse_after_task_0", "labelled_samples",
             "train_seconds"} <= metrics
+
+
+def test_a_new_file_in_the_methods_folder_is_a_registered_method(tmp_path):
+    """Adding a method is one file: a copy of the package with one more module lists it, after the built-ins."""
+    import json
+    import shutil
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    shutil.copytree(ROOT / "driftlib", tmp_path / "driftlib", ignore=shutil.ignore_patterns("__pycache__"))
+    (tmp_path / "driftlib" / "methods" / "zz_toy_offset.py").write_text(
+        'from .base import ContinualMethod\n'
+        'from .registry import register\n\n\n'
+        'class ToyOffset(ContinualMethod):\n'
+        '    """A toy method for the test: the base model, adapted by nothing."""\n\n'
+        '    name, label, color, source = "toy_offset", "Toy offset", "black", "tests/test_strategies.py"\n\n'
+        '    def adapt(self, net, ctx):\n'
+        '        pass\n\n\n'
+        'register(ToyOffset())\n')
+    script = ("import json; from driftlib.methods import method_names, resolve; "
+              "print(json.dumps([method_names(), resolve('all')]))")
+    out = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, check=True)
+    names, everything = json.loads(out.stdout)
+    assert names == [*method_names(), "toy_offset"] and everything == names

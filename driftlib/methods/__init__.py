@@ -3,8 +3,10 @@
 Registering a method (:func:`register`) makes it appear in
 :func:`driftlib.benchmark.run_grid`, the tables, the figures, the
 comparison across datasets and ``reproduce --methods`` - no other edit.
-Adding a method is one new file that defines it and registers it, plus its
-import below (or an import in the user's own code).
+Adding a method is one new file in this folder that defines it and
+registers it: every module here is imported with the package, the built-in
+ones first in their order below, then the others by name (or register it
+from the user's own code).
 
 ========================  ========================================  ==================
 name                      what                                      labels / session
@@ -27,8 +29,20 @@ from .registry import (get_method, method_color, method_label, method_names, reg
                        resolve, unregister)
 from .base import ContinualMethod, Context, InputCorrection, Method
 
-# The built-in methods register themselves on import, in this order.
+# The built-in methods register themselves on import, in this order (the tables' order);
+# any other module of this folder (a user's new method) after them, by name.
 from . import paper, finetune, joint, rezero, linear_recal, ot_map, ewc, routed  # noqa: E402,F401
+
+
+def _import_the_other_modules() -> None:
+    import importlib
+    import pkgutil
+
+    for module in sorted(m.name for m in pkgutil.iter_modules(__path__)):
+        importlib.import_module(f"{__name__}.{module}")
+
+
+_import_the_other_modules()
 
 PAPER_METHODS = ("baseline", "tl", "rr_no_adaptive", "cl")
 

@@ -117,6 +117,27 @@ def _write_summary(out: Path, status: str, done: list[tuple[str, float]], error:
     (out / "summary.md").write_text("\n".join(lines) + "\n")
 
 
+def _kernel_manager_class():
+    """The kernel manager papermill starts each notebook's kernel with: CurveZMQ-encrypted where it can be.
+
+    ipykernel 7.4 warns on every kernel start that its channels run over TCP
+    in plain text, eight alarming lines in a run whose kernels all live on
+    this host. With ``transport_encryption="auto"`` jupyter_client provisions
+    CurveZMQ keys whenever the kernelspec declares support (ipykernel's own
+    does), and the kernel starts as before, without the warning; a kernel
+    without that support runs unencrypted, as papermill's default does.
+    """
+    from jupyter_client.manager import AsyncKernelManager
+    from traitlets import default
+
+    class EncryptedKernelManager(AsyncKernelManager):
+        @default("transport_encryption")
+        def _where_the_kernel_supports_it(self):
+            return "auto"
+
+    return EncryptedKernelManager
+
+
 def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
     """Execute every numbered notebook; return the report folder.
 
@@ -140,6 +161,7 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
               "WORKERS": config.workers}
     # The kernel imports driftlib from this checkout, whatever its working folder.
     os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    kernel_manager_class = _kernel_manager_class()
     done: list[tuple[str, float]] = []
     _write_summary(out, "unfinished", done)
     for i, nb in enumerate(todo, start=1):
@@ -150,6 +172,7 @@ def reproduce(config: ReproduceConfig = ReproduceConfig()) -> Path:
             pm.execute_notebook(str(nb), str(out / "notebooks" / nb.name),
                                 parameters={k: v for k, v in params.items() if k in declared},
                                 cwd=str(NOTEBOOKS), kernel_name="python3", progress_bar=False,
+                                kernel_manager_class=kernel_manager_class,
                                 # What cells print to stderr (the grid's progress) reaches this terminal.
                                 stderr_file=sys.stderr)
         except pm.PapermillExecutionError as err:

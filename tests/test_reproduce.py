@@ -52,6 +52,8 @@ def test_smoke_reproduce_writes_the_report(small_study, tmp_path):
     # The comparison notebook reads the benchmark notebook's grid of the default study instead of running it again.
     assert "reusing the grid saved in" in run.stderr
     assert "peak resident memory" in run.stdout
+    # The kernels' channels are encrypted (CurveZMQ), so ipykernel does not warn at each notebook's start.
+    assert "without encryption" not in run.stderr
     for nb in notebooks():
         assert (out / "notebooks" / nb.name).is_file()
     for name in ("fig2_signal_distribution.png", "fig3_hysteresis_area.png"):

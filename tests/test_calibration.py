@@ -137,8 +137,9 @@ def test_fresh_seeds_miss_at_most_three_shape_targets(seed):
 
 
 def test_shape_targets_hold_for_most_of_forty_seeds():
-    """Rates over 40 seeds nobody tuned on; the first calibration met slope_ratio, rest_samples,
-    shallow_fraction and q1_nonnegative_fraction in none of them."""
+    """Rates over seeds 100-139, among the seeds the second calibration was tuned on (the README's
+    rates on held-out seeds 700-739 are lower for some targets); the first calibration met
+    slope_ratio, rest_samples, shallow_fraction and q1_nonnegative_fraction in none of them."""
     runs = (simulate_study(TwinConfig(), seed=s) for s in range(100, 140))
     rates = calibration.shape_target_rates((train, meta.base) for meta, train, _ in runs).set_index("statistic")
     base_rest = rates.loc["base_rest_angle_deg", "met_fraction"]

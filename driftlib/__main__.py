@@ -252,7 +252,8 @@ def _live(args) -> int:
             camera = rig.camera
         elif args.camera is not None:
             camera = VideoSource(args.camera)  # a digit string is a camera index
-        summary, _ = run_live(model, rig.port if rig else args.port, args.out, LiveConfig(seconds=args.seconds),
+        summary, _ = run_live(model, rig.port if rig else args.port, args.out,
+                              LiveConfig(seconds=args.seconds, drift_gate=args.drift_gate),
                               camera=camera, baud=args.baud, set_rate=rig is None, overwrite=args.overwrite)
     except KeyboardInterrupt:
         print(f"live: interrupted; the stream and the estimates so far are in {args.out}", file=sys.stderr)
@@ -407,6 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--speed", type=POSITIVE, default=1.0, help="emulation pace, x real time")
     live.add_argument("--restart-at-s", type=_number(float, 0, strict=False), default=None,
                       help="with --emulate: restart the emulated rig then (default: half-way; 0: never)")
+    live.add_argument("--drift-gate", choices=("signature", "wasserstein"), default="signature",
+                      help="what raises a drift alarm: the session signature (default) or the paper's "
+                      "Wasserstein gate")
     live.add_argument("--benchmark", action="store_true", help="only time per-sample inference and exit")
     live.add_argument("--samples", type=POSITIVE_INT, default=20000, help="samples of --benchmark")
     live.set_defaults(func=_live)

@@ -39,6 +39,7 @@ BAD = [
     (["fit", "--data", "{tmp}", "--method", "cl", "--out", "{tmp}/m"], 1, "expected a train/ folder"),
     (["live", "--model", "{tmp}", "--emulate"], 1, "no model.json"),
     (["live", "--model", "{tmp}", "--seconds", "inf", "--emulate"], 2, "argument --seconds"),
+    (["live", "--model", "{tmp}", "--emulate", "--drift-gate", "adwin"], 2, "argument --drift-gate: invalid choice"),
     (["frobnicate"], 2, "invalid choice"),
 ]
 

@@ -59,7 +59,11 @@ def test_live_estimates_match_the_offline_prediction_of_the_same_recording(small
 def test_a_restart_is_reported_and_the_model_adapts_without_stopping_the_stream(small_study, model_dir, tmp_path):
     model = load_model(model_dir)
     study = load_study(small_study)
-    first, second = study.test[study.tasks()[0]], study.train[study.tasks()[1]]
+    # After the restart, session 1's training and test recordings back to back: more samples than the
+    # 400 of a session the model learnt, so that the camera's labels fill one (the first version of this
+    # test played 400 and passed only because the Wasserstein gate false-alarmed before the restart).
+    first = study.test[study.tasks()[0]]
+    second = pd.concat([study.train[study.tasks()[1]], study.test[study.tasks()[1]]], ignore_index=True)
     recording, restarts_at = join_recordings([first, second])
     assert restarts_at == [len(first)]
     summary, out = _live(model, recording, tmp_path, restarts_at=restarts_at, camera=True,
@@ -262,8 +266,18 @@ def test_a_live_session_keeps_its_windows_durations_at_the_models_sample_rate(mo
     at_30 = LiveSession(model, reader=None, out=tmp_path / "a.csv", progress=False)
     at_90 = LiveSession(dataclasses.replace(model, sample_rate_hz=90.0), reader=None, out=tmp_path / "b.csv",
                         progress=False)
-    assert at_30.config == LiveConfig() and at_30.gate.window_samples == 200
-    assert at_90.config == LiveConfig().at_sample_rate(90.0) and at_90.gate.window_samples == 600
+    assert at_30.config == LiveConfig() and at_30.gate.window_samples == 600  # the signature gate's 20 s
+    assert at_90.config == LiveConfig().at_sample_rate(90.0) and at_90.gate.window_samples == 1800
+    # Its signatures find pulses at least 1 s apart and count periods per 3.3 s, at either rate.
+    assert at_90.gate.signature_config == at_30.gate.signature_config.at_sample_rate(90.0) != \
+        at_30.gate.signature_config
+    wasserstein = LiveConfig(drift_gate="wasserstein")
+    at_30 = LiveSession(model, reader=None, out=tmp_path / "a.csv", config=wasserstein, progress=False)
+    at_90 = LiveSession(dataclasses.replace(model, sample_rate_hz=90.0), reader=None, out=tmp_path / "b.csv",
+                        config=wasserstein, progress=False)
+    assert at_30.gate.window_samples == 200 and at_90.gate.window_samples == 600
+    with pytest.raises(ValueError, match="drift_gate must be one of"):
+        LiveConfig(drift_gate="adwin")
 
 
 def test_the_held_out_gate_evaluation_takes_its_windows_at_the_studys_rate(tmp_path, monkeypatch):
@@ -277,3 +291,30 @@ def test_the_held_out_gate_evaluation_takes_its_windows_at_the_studys_rate(tmp_p
                         or original(refs, window, every))
     stream_gate.evaluate_stream_gate(load_study(tmp_path))
     assert set(windows) == {(600, 90)}  # 200 and 30 samples at 30 Hz
+
+
+def test_the_signature_gate_raises_an_alarm_when_the_finger_is_reseated_without_a_reboot(tmp_path):
+    """The base session, then held-out session 8 with no board reboot (the finger reseated): an alarm after the
+    change and none before it, as notebook 00's model (every default session but 8) would see it."""
+    study = load_study(ROOT / "data" / "default")
+    model = fit_model(study.without(["8"]), "baseline", SMOKE, seed=0)
+    recording, changed_at = join_recordings([study.test["1"].iloc[:900], study.test["8"].iloc[:1000]])
+    summary, out = _live(model, recording, tmp_path, seconds=len(recording) / 30.0 - 0.5, speed=150)
+    assert summary["restarts"] == 0 and summary["samples"] >= len(recording) - 30
+    alarms = out.index[out.event.str.startswith("drift alarm (signature gate)")]
+    assert len(alarms) == 1 and recording_rows(out)[alarms[0]] > changed_at[0], (summary["events"], changed_at)
+
+
+def test_the_signature_gate_tells_the_restarts_of_the_default_study_apart():
+    """Each session held out in turn (README, "The calibrated finger, live"): measured 7 of 8 detected, 0 false
+    alarms on 64 learnt recordings; the paper's Wasserstein gate, 0 and 0."""
+    from driftlib.live import evaluate_stream_gate
+
+    study = load_study(ROOT / "data" / "default")
+    signature = evaluate_stream_gate(study, detector="signature")
+    assert signature["held_out_sessions"] == 8 and signature["learnt_recordings"] == 64
+    assert signature["detected"] >= 6 and signature["false_alarms"] <= 2, signature
+    wasserstein = evaluate_stream_gate(study, detector="wasserstein")
+    assert wasserstein["detected"] <= 1, wasserstein
+    with pytest.raises(ValueError, match="detector must be one of"):
+        evaluate_stream_gate(study, detector="adwin")

@@ -7,10 +7,12 @@ One module per part of a live session:
   state from each sample to the next (the same angles as the offline
   :func:`driftlib.network.predict`, to float32 rounding);
   :func:`inference_benchmark` times it;
-- :mod:`~driftlib.live.stream_gate` - :class:`StreamGate`, the drift gate on
-  the unlabelled stream (the paper's 1-D Wasserstein distance over a sliding
-  window, its threshold calibrated on the model's own sessions), and
-  :func:`evaluate_stream_gate`, its false alarms and detections on a study;
+- :mod:`~driftlib.live.stream_gate` - the drift gates on the unlabelled
+  stream, their thresholds calibrated on the model's own sessions:
+  :class:`SignatureGate` (the default: the window's session signature
+  against the learnt sessions') and :class:`StreamGate` (the paper's 1-D
+  Wasserstein distance over a sliding window); :func:`evaluate_stream_gate`,
+  their false alarms and detections on a study;
 - :mod:`~driftlib.live.router` - :class:`StreamRouter`, which expert of a
   routed model (``driftlib``) reads the stream, and :func:`replay_stream`,
   the same on a recording offline;
@@ -30,8 +32,8 @@ from .estimator import StreamingEstimator, inference_benchmark
 from .report import recording_rows, session_report, stream_restarts
 from .router import StreamRouter, replay_stream
 from .session import COLUMNS, LiveSession, run_live
-from .stream_gate import StreamGate, evaluate_stream_gate
+from .stream_gate import SignatureGate, StreamGate, evaluate_stream_gate
 
-__all__ = ["StreamingEstimator", "StreamGate", "StreamRouter", "LiveConfig", "LiveSession", "run_live",
+__all__ = ["StreamingEstimator", "StreamGate", "SignatureGate", "StreamRouter", "LiveConfig", "LiveSession", "run_live",
            "replay_stream", "stream_restarts", "recording_rows", "session_report", "evaluate_stream_gate",
            "inference_benchmark", "COLUMNS"]

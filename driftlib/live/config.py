@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .stream_gate import DETECTORS
+
 __all__ = ["LiveConfig"]
 
 
@@ -15,6 +17,11 @@ class LiveConfig:
     adapt : with a camera, collect one session of labelled samples after an
         alarm or a board restart and adapt the model on it in the background.
     max_interp_gap_s : longest camera gap the angle is interpolated across.
+    drift_gate : what raises a drift alarm on the unlabelled stream:
+        ``"signature"`` (:class:`~driftlib.live.stream_gate.SignatureGate`,
+        the default: the window's pulse levels, rest and period against the
+        learnt sessions', over ``signature_window_samples``) or
+        ``"wasserstein"`` (the paper's gate, over ``gate_window_samples``).
 
     The ``*_samples`` counts are at 30 Hz, the rig's default rate; a
     :class:`LiveSession` scales them to its model's ``sample_rate_hz``
@@ -27,14 +34,21 @@ class LiveConfig:
     adapt: bool = True
     max_interp_gap_s: float = 0.1
     progress_every_s: float = 0.5
+    drift_gate: str = "signature"
     gate_window_samples: int = 200
     gate_check_every_samples: int = 30
+    # The signature gate's window: the router's 20 s, three or more pulses (a signature needs pulses).
+    signature_window_samples: int = 600
     # A routed model's window: 20 s at 30 Hz, three or more pulses of the rig's programmes
     # (a signature needs pulses; one pulse cannot tell a staircase's levels apart), routed
     # from 10 s (two pulses) on; a new route must hold for route_patience checks (3 s).
     route_window_samples: int = 600
     route_min_samples: int = 300
     route_patience: int = 3
+
+    def __post_init__(self):
+        if self.drift_gate not in DETECTORS:
+            raise ValueError(f"LiveConfig.drift_gate must be one of {sorted(DETECTORS)}, got {self.drift_gate!r}")
 
     def at_sample_rate(self, sample_rate_hz: float) -> "LiveConfig":
         """A copy whose sample counts span at ``sample_rate_hz`` what this config's span at 30 Hz.
@@ -44,5 +58,6 @@ class LiveConfig:
         """
         from ..study import rescale_sample_counts
 
-        counts = ("gate_window_samples", "gate_check_every_samples", "route_window_samples", "route_min_samples")
+        counts = ("gate_window_samples", "gate_check_every_samples", "signature_window_samples",
+                  "route_window_samples", "route_min_samples")
         return rescale_sample_counts(self, counts, sample_rate_hz)

@@ -25,7 +25,7 @@ from ..stopping import StopOnInterrupt
 from .config import LiveConfig
 from .estimator import StreamingEstimator
 from .router import StreamRouter
-from .stream_gate import StreamGate
+from .stream_gate import SIGNATURE_GATE_CONFIG, SignatureGate, StreamGate
 
 __all__ = ["COLUMNS", "LiveSession", "run_live"]
 
@@ -63,8 +63,13 @@ class LiveSession:
         self.camera, self.tracker, self.progress = camera, tracker, progress
         self.estimator = StreamingEstimator(model.net)
         self.router = StreamRouter.for_model(model, config)
-        self.gate = StreamGate(model.known_signals(), config.gate_window_samples, config.gate_check_every_samples,
-                               threshold_v=0.0)
+        if config.drift_gate == "signature":
+            self.gate = SignatureGate(self._learnt_signals(), config.signature_window_samples,
+                                      config.gate_check_every_samples, threshold_v=0.0,
+                                      signature_config=SIGNATURE_GATE_CONFIG.at_sample_rate(model.sample_rate_hz))
+        else:
+            self.gate = StreamGate(model.known_signals(), config.gate_window_samples,
+                                   config.gate_check_every_samples, threshold_v=0.0)
         self._calibrate_gate()
         self._lsb = ADC_REFERENCE_V / 2 ** ADC_BITS
         self.events: list[tuple[float, str]] = []
@@ -75,11 +80,21 @@ class LiveSession:
         self._adapted = None                     # a model adapted in the background, to swap in
         self._lock = threading.Lock()
 
-    def _calibrate_gate(self):
-        """References: what the model knows; threshold: from every window of its learnt sessions."""
-        self.gate.references = [np.asarray(r, float) for r in self.model.known_signals()]
+    def _learnt_signals(self) -> list:
+        """The training voltages of the sessions the model learnt (what it knows, when none are flagged)."""
         learnt = [s.train_voltage_v for s, ok in zip(self.model.sessions, self.model.learnt) if ok]
-        self.gate.threshold_v = self.gate.calibrate(learnt or self.gate.references)
+        return learnt or self.model.known_signals()
+
+    def _calibrate_gate(self):
+        """References: what the model knows; threshold: from every window of its learnt sessions.
+
+        The Wasserstein gate knows the model's gate buffer (a first cycle of
+        each session), the signature gate each learnt session's whole training
+        recording (its whole staircase).
+        """
+        signature = isinstance(self.gate, SignatureGate)
+        self.gate.set_references(self._learnt_signals() if signature else self.model.known_signals())
+        self.gate.threshold_v = self.gate.calibrate(self._learnt_signals())
         self.gate.reset()
 
     # Events -------------------------------------------------------------------------------
@@ -215,8 +230,8 @@ class LiveSession:
         event = self._route(t, volts) or event
         distance = self.gate.update(volts)
         if distance is not None and self.gate.alarm and self.gate.above == self.gate.patience:
-            event = self._event(t, f"drift alarm: the signal is {distance:.4f} V from anything "
-                                   f"the model learnt (threshold {self.gate.threshold_v:.4f} V)")
+            event = self._event(t, f"drift alarm ({cfg.drift_gate} gate): the signal is {distance:.4f} V from "
+                                   f"anything the model learnt (threshold {self.gate.threshold_v:.4f} V)")
             event = self._start_collecting(t, "drift") or event
         if self._collect is not None and not np.isnan(angle_cam):
             self._collect.append((volts, angle_cam))

@@ -289,8 +289,14 @@ def test_the_held_out_gate_evaluation_takes_its_windows_at_the_studys_rate(tmp_p
     original = stream_gate.StreamGate
     monkeypatch.setattr(stream_gate, "StreamGate", lambda refs, window, every: windows.append((window, every))
                         or original(refs, window, every))
-    stream_gate.evaluate_stream_gate(load_study(tmp_path))
+    stream_gate.evaluate_stream_gate(load_study(tmp_path), detector="wasserstein")
     assert set(windows) == {(600, 90)}  # 200 and 30 samples at 30 Hz
+    signature_windows = []
+    monkeypatch.setattr(stream_gate.SignatureGate, "calibrate",
+                        lambda gate, sessions: signature_windows.append((gate.window_samples, gate.check_every_samples,
+                                                                         gate.signature_config)) or 1.0)
+    stream_gate.evaluate_stream_gate(load_study(tmp_path))  # the signature gate, live's default
+    assert set(signature_windows) == {(1800, 90, stream_gate.SIGNATURE_GATE_CONFIG.at_sample_rate(90.0))}
 
 
 def test_the_signature_gate_raises_an_alarm_when_the_finger_is_reseated_without_a_reboot(tmp_path):

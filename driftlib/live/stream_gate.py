@@ -162,14 +162,15 @@ DETECTORS = {"wasserstein": 200, "signature": 600}
 
 
 def evaluate_stream_gate(study, window_samples: int | None = None, check_every_samples: int = 30,
-                         max_samples: int = 1600, detector: str = "wasserstein") -> dict:
+                         max_samples: int = 1600, detector: str = "signature") -> dict:
     """How a stream gate does on a study, each session held out in turn (no training needed).
 
     For every session h after the base: the gate knows every other session
     and is calibrated on their training recordings, as :class:`LiveSession`
-    calibrates it; the Wasserstein gate (``detector="wasserstein"``, the
-    paper's) knows their first cycle (as a model's gate buffer would), the
-    signature gate (``"signature"``) their whole training recordings.
+    calibrates it; the signature gate (``detector="signature"``, live's
+    default) knows their whole training recordings, the Wasserstein gate
+    (``"wasserstein"``, the paper's) their first cycle (as a model's gate
+    buffer would).
     Then every learnt session's test recording is streamed (an alarm there
     is a false alarm) and so is h's (an alarm there is a detected restart).
     The counts are in samples at 30 Hz and taken at the study's rate (at
@@ -181,7 +182,7 @@ def evaluate_stream_gate(study, window_samples: int | None = None, check_every_s
     >>> import tempfile
     >>> folder = tempfile.mkdtemp()
     >>> _ = simulate_study(SCENARIOS["small"], seed=7, out=folder)
-    >>> sorted(evaluate_stream_gate(load_study(folder), detector="signature"))
+    >>> sorted(evaluate_stream_gate(load_study(folder)))
     ['detected', 'false_alarms', 'held_out_sessions', 'learnt_recordings']
     """
     from ..study import samples_at_rate

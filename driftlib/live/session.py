@@ -64,11 +64,11 @@ class LiveSession:
         self.estimator = StreamingEstimator(model.net)
         self.router = StreamRouter.for_model(model, config)
         if config.drift_gate == "signature":
-            self.gate = SignatureGate(self._learnt_signals(), config.signature_window_samples,
+            self.gate = SignatureGate(self._gate_references(), config.signature_window_samples,
                                       config.gate_check_every_samples, threshold_v=0.0,
                                       signature_config=SIGNATURE_GATE_CONFIG.at_sample_rate(model.sample_rate_hz))
         else:
-            self.gate = StreamGate(model.known_signals(), config.gate_window_samples,
+            self.gate = StreamGate(self._gate_references(), config.gate_window_samples,
                                    config.gate_check_every_samples, threshold_v=0.0)
         self._calibrate_gate()
         self._lsb = ADC_REFERENCE_V / 2 ** ADC_BITS
@@ -85,15 +85,18 @@ class LiveSession:
         learnt = [s.train_voltage_v for s, ok in zip(self.model.sessions, self.model.learnt) if ok]
         return learnt or self.model.known_signals()
 
-    def _calibrate_gate(self):
-        """References: what the model knows; threshold: from every window of its learnt sessions.
+    def _gate_references(self) -> list:
+        """What the gate compares the stream with.
 
-        The Wasserstein gate knows the model's gate buffer (a first cycle of
-        each session), the signature gate each learnt session's whole training
-        recording (its whole staircase).
+        The Wasserstein gate: the model's gate buffer (a first cycle of each
+        session). The signature gate: each learnt session's whole training
+        recording, so that a signature holds the session's whole staircase.
         """
-        signature = isinstance(self.gate, SignatureGate)
-        self.gate.set_references(self._learnt_signals() if signature else self.model.known_signals())
+        return self._learnt_signals() if self.config.drift_gate == "signature" else self.model.known_signals()
+
+    def _calibrate_gate(self):
+        """References: what the model knows; threshold: from every window of its learnt sessions."""
+        self.gate.set_references(self._gate_references())
         self.gate.threshold_v = self.gate.calibrate(self._learnt_signals())
         self.gate.reset()
 

@@ -301,9 +301,10 @@ def test_the_held_out_gate_evaluation_takes_its_windows_at_the_studys_rate(tmp_p
 
 def test_the_signature_gate_raises_an_alarm_when_the_finger_is_reseated_without_a_reboot(tmp_path):
     """The base session, then held-out session 8 with no board reboot (the finger reseated): an alarm after the
-    change and none before it, as notebook 00's model (every default session but 8) would see it."""
+    change and none before it, with notebook 00's model (driftlib on every default session but 8)."""
     study = load_study(ROOT / "data" / "default")
-    model = fit_model(study.without(["8"]), "baseline", SMOKE, seed=0)
+    model = fit_model(study.without(["8"]), "driftlib", SMOKE, seed=0)
+    assert all(model.learnt) and len(model.sessions) == 8  # the gate knows the eight sessions, not only the base
     recording, changed_at = join_recordings([study.test["1"].iloc[:900], study.test["8"].iloc[:1000]])
     summary, out = _live(model, recording, tmp_path, seconds=len(recording) / 30.0 - 0.5, speed=150)
     assert summary["restarts"] == 0 and summary["samples"] >= len(recording) - 30

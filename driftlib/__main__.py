@@ -67,6 +67,11 @@ def _study_folder(text):
     return path
 
 
+#: ``--methods``'s default, as a tuple: argparse runs a string default through the type, and
+#: ``_methods`` imports the registry (torch, about 4 s) before any other check could answer.
+ALL_METHODS = ("all",)
+
+
 def _methods(text):
     """An argparse type: 'all' or comma-separated registered method names -> a tuple of names."""
     from .methods import resolve
@@ -129,9 +134,6 @@ def _reproduce(args) -> int:
 
     from .reproduce import ReproduceConfig, reproduce
 
-    if args.data is not None and not args.data.is_dir():
-        print(f"reproduce: --data {args.data} is not a folder; expected a study folder", file=sys.stderr)
-        return 2
     config = ReproduceConfig(seed=args.seed, smoke=args.smoke, trials=args.trials,
                              out_dir=args.out, only=tuple(args.only or ()), methods=args.methods,
                              **({"data_dir": args.data} if args.data else {}),
@@ -331,13 +333,13 @@ def build_parser() -> argparse.ArgumentParser:
     imp.set_defaults(func=_import)
 
     rep = sub.add_parser("reproduce", help="run the numbered notebooks headless")
-    rep.add_argument("--data", type=Path, default=None, help="study folder (default: data/default)")
+    rep.add_argument("--data", type=_study_folder, default=None, help="study folder (default: data/default)")
     rep.add_argument("--out", type=Path, default=None, help="report folder (default: reports/<time>)")
     rep.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     rep.add_argument("--trials", type=POSITIVE_INT, default=5)
     rep.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
     rep.add_argument("--only", nargs="*", help="notebook prefixes to run, e.g. 20 50")
-    rep.add_argument("--methods", type=_methods, default="all",
+    rep.add_argument("--methods", type=_methods, default=ALL_METHODS,
                      help="methods of the benchmark and comparison notebooks: 'all' (default) or "
                           "comma-separated registered names")
     rep.add_argument("--public-data", type=Path, default=None,
@@ -363,7 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-grid", action="store_true", help="skip the full grid (minutes)")
     bench.add_argument("--compare-plain", action="store_true",
                        help="also time each method's first adaptive task with the plain PyTorch loop")
-    bench.add_argument("--methods", type=_methods, default="all", help="'all' (default) or comma-separated registered names")
+    bench.add_argument("--methods", type=_methods, default=ALL_METHODS, help="'all' (default) or comma-separated registered names")
     bench.add_argument("--smoke", action="store_true", help="tiny epochs, for tests (the timings mean nothing)")
     bench.set_defaults(func=_bench)
 
@@ -374,7 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a named training setting, e.g. short:adapt_epochs=200,static_epochs=20 "
                          "(repeatable; default: the paper's settings; sample counts such as batch_size "
                          "are at 30 Hz, scaled to each study's sample_rate_hz)")
-    sw.add_argument("--methods", type=_methods, default="all", help="'all' (default) or comma-separated registered names")
+    sw.add_argument("--methods", type=_methods, default=ALL_METHODS, help="'all' (default) or comma-separated registered names")
     sw.add_argument("--trials", type=POSITIVE_INT, default=1)
     sw.add_argument("--workers", type=POSITIVE_INT, default=None,
                     help="local processes, without --cluster (default: every core this process may use)")

@@ -90,16 +90,31 @@ def test_import_then_reproduce_every_method_on_real_recordings(tmp_path):
     assert "status: **complete**" in (out / "summary.md").read_text()
 
 
+# The command line run in a process that says at its exit whether it imported torch.
+_CLI_TELLING_TORCH = ("import atexit, sys\n"
+                      "atexit.register(lambda: print('torch imported' if 'torch' in sys.modules else 'no torch'))\n"
+                      "from driftlib.__main__ import main\n"
+                      "sys.exit(main(sys.argv[1:]))\n")
+
+
 def test_bad_reproduce_arguments_are_one_line(tmp_path):
-    for args, message in ((["--methods", "cl,magic"], "unknown method 'magic'"),
-                          (["--only", "99"], "no notebook matches --only 99"),
-                          (["--data", "/nonexistent", "--only", "99"], "--data /nonexistent is not a folder"),
-                          (["--trials", "0"], "argument --trials"),
-                          (["--seed", "-1"], "argument --seed")):
-        result = subprocess.run([sys.executable, "-m", "driftlib", "reproduce", "--out", str(tmp_path / "r"),
+    """Each mistake is one line, found before the report folder is made; only a method name needs the registry.
+
+    The others are answered before torch is imported (about 4 s): argparse
+    ran the string default of ``--methods`` through its type, so ``--only
+    99`` took 6.5 s to say that no notebook matches.
+    """
+    for args, message, needs_registry in (
+            (["--methods", "cl,magic"], "unknown method 'magic'", True),
+            (["--only", "99"], "no notebook matches --only 99", False),
+            (["--data", "/nonexistent", "--only", "99"], "argument --data: /nonexistent is not a folder", False),
+            (["--trials", "0"], "argument --trials", False),
+            (["--seed", "-1"], "argument --seed", False)):
+        result = subprocess.run([sys.executable, "-c", _CLI_TELLING_TORCH, "reproduce", "--out", str(tmp_path / "r"),
                                  *args], cwd=ROOT, capture_output=True, text=True)
-        assert result.returncode == 2 and message in result.stderr
+        assert result.returncode == 2 and message in result.stderr, result.stderr
         assert "Traceback" not in result.stderr and result.stderr.count("\n") == 1
+        assert result.stdout.strip() == ("torch imported" if needs_registry else "no torch"), args
     assert not (tmp_path / "r").exists()  # a mistake is found before the report folder is made
 
 

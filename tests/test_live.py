@@ -324,4 +324,43 @@ def test_the_signature_gate_tells_the_restarts_of_the_default_study_apart():
     wasserstein = evaluate_stream_gate(study, detector="wasserstein")
     assert wasserstein["detected"] <= 1, wasserstein
     with pytest.raises(ValueError, match="detector must be one of"):
-        evaluate_stream_gate(study, detector="adwin")
+        evaluate_stream_gate(study, detector="cusum")
+
+
+def test_rivers_change_detectors_alarm_on_learnt_sessions_about_as_often_as_on_restarts():
+    """README, "The calibrated finger, live": on the default study each of river's detectors, on samples or on
+    their 20 s moving mean, alarms on a session that goes on (train, then test of one restart) about as often as
+    after a restart into a held-out session; the signature gate tells the two apart. Measured: ADWIN 8/8 and
+    64/64, its moving mean 8/8 and 57/64, Page-Hinkley 5/8 and 35/64, its moving mean 0/8 and 7/64, KSWIN 8/8
+    and 64/64 either way; the signature gate 7/8 and 0/64."""
+    from driftlib.live import evaluate_stream_gate
+    from driftlib.live.change_detectors import CHANGE_DETECTORS
+
+    study = load_study(ROOT / "data" / "default")
+
+    def separation(detector):
+        r = evaluate_stream_gate(study, detector=detector)
+        return r["detected"] / r["held_out_sessions"] - r["false_alarms"] / r["learnt_recordings"]
+
+    rivers = {name: separation(name) for name in CHANGE_DETECTORS}
+    assert max(rivers.values()) <= 0.25, rivers
+    assert separation("signature") >= 0.7
+
+
+def test_a_change_detector_gate_is_seeded_and_refuses_an_unknown_detector():
+    from driftlib.live.change_detectors import ChangeDetectorGate
+
+    study = load_study(ROOT / "data" / "default")
+    before, after = study.train["1"].voltage_v.to_numpy(), study.test["2"].voltage_v.to_numpy()
+
+    def first_alarm(seed):
+        gate = ChangeDetectorGate([before], "kswin", seed=seed)
+        for i, v in enumerate(after):
+            gate.update(v)
+            if gate.alarm:
+                return i
+        return None
+
+    assert first_alarm(0) is not None and first_alarm(0) == first_alarm(0)
+    with pytest.raises(ValueError, match="detector must be one of"):
+        ChangeDetectorGate([before], "cusum")

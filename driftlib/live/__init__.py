@@ -13,6 +13,9 @@ One module per part of a live session:
   against the learnt sessions') and :class:`StreamGate` (the paper's 1-D
   Wasserstein distance over a sliding window); :func:`evaluate_stream_gate`,
   their false alarms and detections on a study;
+- :mod:`~driftlib.live.change_detectors` - :class:`ChangeDetectorGate`,
+  river's change detectors (ADWIN, KSWIN, Page-Hinkley) on the stream, for
+  comparison with the gates (:func:`evaluate_stream_gate`), not offered live;
 - :mod:`~driftlib.live.router` - :class:`StreamRouter`, which expert of a
   routed model (``driftlib``) reads the stream, and :func:`replay_stream`,
   the same on a recording offline;
@@ -27,6 +30,7 @@ One module per part of a live session:
 
 The example of :mod:`~driftlib.live.estimator` runs a network on a stream.
 """
+from .change_detectors import CHANGE_DETECTORS, ChangeDetectorGate
 from .config import LiveConfig
 from .estimator import StreamingEstimator, inference_benchmark
 from .report import recording_rows, session_report, stream_restarts
@@ -36,4 +40,4 @@ from .stream_gate import SignatureGate, StreamGate, evaluate_stream_gate
 
 __all__ = ["StreamingEstimator", "StreamGate", "SignatureGate", "StreamRouter", "LiveConfig", "LiveSession", "run_live",
            "replay_stream", "stream_restarts", "recording_rows", "session_report", "evaluate_stream_gate",
-           "inference_benchmark", "COLUMNS"]
+           "inference_benchmark", "COLUMNS", "ChangeDetectorGate", "CHANGE_DETECTORS"]

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .change_detectors import CHANGE_DETECTORS
 from .stream_gate import DETECTORS
 
 __all__ = ["LiveConfig"]
@@ -48,7 +49,10 @@ class LiveConfig:
 
     def __post_init__(self):
         if self.drift_gate not in DETECTORS:
-            raise ValueError(f"LiveConfig.drift_gate must be one of {sorted(DETECTORS)}, got {self.drift_gate!r}")
+            evaluation_only = (" (river's change detectors are for evaluate_stream_gate, not a live session)"
+                               if self.drift_gate in CHANGE_DETECTORS else "")
+            raise ValueError(f"LiveConfig.drift_gate must be one of {sorted(DETECTORS)}, "
+                             f"got {self.drift_gate!r}{evaluation_only}")
 
     def at_sample_rate(self, sample_rate_hz: float) -> "LiveConfig":
         """A copy whose sample counts span at ``sample_rate_hz`` what this config's span at 30 Hz.

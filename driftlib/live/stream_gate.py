@@ -17,6 +17,9 @@ stand at other levels; the voltage's distribution over a window, which
 the Wasserstein gate compares, is dominated by where in the staircase the
 window happens to be, so that gate hardly ever tells a restart apart
 (README, "The drift gate on the unlabelled stream").
+
+:func:`evaluate_stream_gate` also scores river's change detectors
+(:mod:`~driftlib.live.change_detectors`) with the same protocol.
 """
 from __future__ import annotations
 
@@ -26,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..gate import signal_distance
+from .change_detectors import CHANGE_DETECTORS, ChangeDetectorGate
 from ..signature import SignatureConfig, signature
 from ..signature import distance as signature_distance
 
@@ -173,9 +177,20 @@ def evaluate_stream_gate(study, window_samples: int | None = None, check_every_s
     buffer would).
     Then every learnt session's test recording is streamed (an alarm there
     is a false alarm) and so is h's (an alarm there is a detected restart).
+
+    A river change detector (a name of
+    :data:`~driftlib.live.change_detectors.CHANGE_DETECTORS`) knows no
+    sessions, only the stream before: it is played the training recording of
+    the session the rig was in, then the test recording goes on from there.
+    For a learnt session's test recording that is its own session's (no
+    restart between them), for h's the session before h in the study's
+    order (a restart into a session the model has not learnt).
+
     The counts are in samples at 30 Hz and taken at the study's rate (at
     90 Hz the Wasserstein gate's window is 600 samples, the same 6.7 s);
-    ``window_samples`` defaults to the detector's (:data:`DETECTORS`).
+    ``window_samples`` defaults to the detector's (:data:`DETECTORS`; a
+    change detector's moving mean spans the signature gate's window, and it
+    is fed every sample, not every ``check_every_samples``).
 
     >>> from driftlib.twin import SCENARIOS, simulate_study
     >>> from driftlib.study import load_study
@@ -187,36 +202,46 @@ def evaluate_stream_gate(study, window_samples: int | None = None, check_every_s
     """
     from ..study import samples_at_rate
 
-    if detector not in DETECTORS:
-        raise ValueError(f"detector must be one of {sorted(DETECTORS)}, got {detector!r}")
+    if detector not in DETECTORS and detector not in CHANGE_DETECTORS:
+        raise ValueError(f"detector must be one of {sorted(DETECTORS) + sorted(CHANGE_DETECTORS)}, got {detector!r}")
     rate = study.meta.sample_rate_hz
-    window_samples = DETECTORS[detector] if window_samples is None else window_samples
+    window_samples = DETECTORS.get(detector, DETECTORS["signature"]) if window_samples is None else window_samples
     window_samples, check_every_samples, max_samples = (samples_at_rate(n, rate) for n in
                                                         (window_samples, check_every_samples, max_samples))
     ids = study.tasks()
     false_alarms = streams = detected = 0
 
     def alarms(gate, signal):
-        gate.reset()
-        gate.seen = 0
         for v in signal:
             gate.update(v)
             if gate.alarm:
                 return True
         return False
 
+    def train(e):
+        return study.train[e].voltage_v.to_numpy()[:max_samples]
+
     for held_out in ids[1:]:
         learnt = [e for e in ids if e != held_out]
-        train = [study.train[e].voltage_v.to_numpy()[:max_samples] for e in learnt]
-        if detector == "signature":
-            gate = SignatureGate(train, window_samples, check_every_samples,
-                                 signature_config=SIGNATURE_GATE_CONFIG.at_sample_rate(rate))
+        if detector in CHANGE_DETECTORS:
+            def ready(rig_was_in):  # a fresh detector that has seen that session's training recording
+                return ChangeDetectorGate([train(rig_was_in)], detector, window_samples)
         else:
-            gate = StreamGate([t[:window_samples] for t in train], window_samples, check_every_samples)
-            gate.threshold_v = gate.calibrate(train)
+            if detector == "signature":
+                gate = SignatureGate([train(e) for e in learnt], window_samples, check_every_samples,
+                                     signature_config=SIGNATURE_GATE_CONFIG.at_sample_rate(rate))
+            else:
+                gate = StreamGate([train(e)[:window_samples] for e in learnt], window_samples, check_every_samples)
+                gate.threshold_v = gate.calibrate([train(e) for e in learnt])
+
+            def ready(rig_was_in, gate=gate):  # the same gate, forgetting the last stream
+                gate.reset()
+                gate.seen = 0
+                return gate
         for e in learnt:
             streams += 1
-            false_alarms += alarms(gate, study.test[e].voltage_v.to_numpy()[:max_samples])
-        detected += alarms(gate, study.test[held_out].voltage_v.to_numpy()[:max_samples])
+            false_alarms += alarms(ready(e), study.test[e].voltage_v.to_numpy()[:max_samples])
+        previous = ids[ids.index(held_out) - 1]  # the session the rig was in before h's restart
+        detected += alarms(ready(previous), study.test[held_out].voltage_v.to_numpy()[:max_samples])
     return {"false_alarms": false_alarms, "learnt_recordings": streams, "detected": detected,
             "held_out_sessions": len(ids) - 1}

@@ -7,9 +7,9 @@ stream. :class:`ChangeDetectorGate` does either: ``feature="sample"`` feeds
 every sample, ``"window_mean"`` the moving mean of the last
 ``window_samples`` (the signature gate's 20 s), also every sample. Its
 ``alarm`` latches at the detector's first ``drift_detected``. (Fed one
-mean every 30 samples instead, as the signature gate checks, each detector
-stays silent on this rig's 53 s recordings whatever the session: KSWIN
-compares windows of 100 values, and ADWIN and Page-Hinkley wait for dozens.)
+mean every 30 samples instead, as the signature gate checks, no detector
+raised an alarm on the default study, restart or not: a 53 s recording then
+gives it 34 values, and KSWIN compares windows of 100.)
 
 Such a detector answers "did the signal change?". The gates of
 :mod:`~driftlib.live.stream_gate` answer "is this a session the model has
@@ -55,16 +55,15 @@ def _river_detector(name: str, seed: int):
 class ChangeDetectorGate:
     """A river change detector as a stream gate: ``update`` every sample, ``alarm`` latched, ``reset``.
 
-    ``references``: the stream before, in order (volts): the learnt
-    sessions' recordings, the last one the session the rig was in. A
-    :meth:`reset` starts a fresh detector and plays them to it, ignoring
-    what it reports there, so that it has seen what the model learnt and
-    the stream goes on from the last of them; ``recent`` keeps that
-    recording's end, so a window mean never starts from nothing.
+    ``references``: the stream before, in order (volts), the last one a
+    recording of the session the rig is in. A :meth:`reset` (also at
+    construction) starts a fresh detector and plays them to it, ignoring
+    what it reports there, so that the stream goes on from the last of
+    them; ``recent`` keeps that recording's end, so a moving mean never
+    starts from nothing.
 
     >>> import numpy as np
     >>> gate = ChangeDetectorGate([np.zeros(300)], detector="page_hinkley")
-    >>> gate.reset()
     >>> for v in np.full(200, 0.5):   # a step of half a volt
     ...     gate.update(v)
     >>> gate.alarm

@@ -29,9 +29,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..gate import signal_distance
-from .change_detectors import CHANGE_DETECTORS, ChangeDetectorGate
 from ..signature import SignatureConfig, signature
 from ..signature import distance as signature_distance
+from .change_detectors import CHANGE_DETECTORS, ChangeDetectorGate
 
 __all__ = ["StreamGate", "SignatureGate", "evaluate_stream_gate", "DETECTORS"]
 

@@ -59,6 +59,10 @@ def test_smoke_reproduce_writes_the_report(small_study, tmp_path):
     for name in ("fig2_signal_distribution.png", "fig3_hysteresis_area.png"):
         assert (out / "figures" / name).stat().st_size > 1000
     assert "experiment" in (out / "tables" / "hysteresis.csv").read_text()
+    from driftlib.live import CHANGE_DETECTORS
+
+    detectors = pd.read_csv(out / "tables" / "drift_detectors.csv")  # notebook 00: every gate and river detector
+    assert list(detectors.detector) == ["signature", "wasserstein", *CHANGE_DETECTORS]
     comparison = pd.read_csv(out / "tables" / "comparison_long.csv")
     assert set(comparison.method) == set(method_names())
     assert "default" in set(comparison.study)

@@ -364,3 +364,25 @@ def test_a_change_detector_gate_is_seeded_and_refuses_an_unknown_detector():
     assert first_alarm(0) is not None and first_alarm(0) == first_alarm(0)
     with pytest.raises(ValueError, match="detector must be one of"):
         ChangeDetectorGate([before], "cusum")
+
+
+def test_a_signature_gate_whose_window_holds_under_two_pulses_says_so_before_the_stream(tmp_path, model_dir,
+                                                                                         small_study):
+    """A rig pulsed every 25 s (Berkeley's gauge: every 21 s) gives the 20 s window under one pulse; the session
+    warns once, at its start. The small twin (pulses every 5-6.5 s) gives no warning."""
+    from dataclasses import replace
+
+    from driftlib.twin import SCENARIOS, simulate_study
+
+    slow = SCENARIOS["small"]
+    slow = replace(slow, n_samples=1600, programme=replace(slow.programme, pulse_periods_s=(25.0,),
+                                                           period_probabilities=(1.0,)))
+    simulate_study(slow, seed=3, out=tmp_path / "slow")
+    study = load_study(tmp_path / "slow")
+    model = fit_model(study, "tl", SMOKE, seed=0)
+    (tmp_path / "slow_live").mkdir()
+    summary, _ = _live(model, study.test["1"].iloc[:300], tmp_path / "slow_live", seconds=2.0)
+    warnings = [text for t, text in summary["events"] if text.startswith("warning: the signature gate")]
+    assert len(warnings) == 1 and "0.8 pulses" in warnings[0], summary["events"]
+    summary, _ = _live(load_model(model_dir), load_study(small_study).test["1"], tmp_path, seconds=2.0)
+    assert not any(text.startswith("warning") for _, text in summary["events"]), summary["events"]

@@ -155,6 +155,18 @@ class SignatureGate(StreamGate):
         # a less settled rest: a higher threshold, not one of zero).
         return self.window_samples if samples > self.window_samples else max(samples // 2, 1)
 
+    @property
+    def pulses_per_window(self) -> float:
+        """How many pulses of the learnt sessions a window holds (their median period; NaN without one).
+
+        A window's signature needs two pulses or more, so below that the gate
+        cannot tell a restart: Berkeley's gauge, pulsed every 21 s, gives 0.92
+        in the 20 s window and the gate told none of its five re-applications
+        (README, "The calibrated finger, live").
+        """
+        periods = [s.period_samples for s in self.signatures if np.isfinite(s.period_samples)]
+        return self.window_samples / float(np.median(periods)) if periods else float("nan")
+
     def distance(self, window) -> float:
         sig = signature(window, self.signature_config)
         return min(signature_distance(sig, known, self.signature_config, partial=True) for known in self.signatures)

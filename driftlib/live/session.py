@@ -73,9 +73,9 @@ class LiveSession:
         self._calibrate_gate()
         self._lsb = ADC_REFERENCE_V / 2 ** ADC_BITS
         self.events: list[tuple[float, str]] = []
-        if config.drift_gate == "signature" and not self.gate.pulses_per_window >= 2:
+        pulses = self.gate.pulses_per_window if config.drift_gate == "signature" else None
+        if pulses is not None and not pulses >= 2:  # NaN (no pulse period) too
             # Said once, before the stream: the alarm this session offers will not come.
-            pulses = self.gate.pulses_per_window
             held = "no pulses" if not np.isfinite(pulses) else f"{pulses:.1f} pulses"
             window_s = config.signature_window_samples / model.sample_rate_hz
             self._event(0.0, f"warning: the signature gate's {window_s:.0f} s window holds {held} of the learnt "

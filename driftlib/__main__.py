@@ -203,15 +203,23 @@ def _import(args) -> int:
 
 
 def _fit(args) -> int:
-    from .saved_model import fit_model
-    from .strategies import run_config
     from .study import load_study
 
+    # The checks that need no torch come first (its import takes about 4 s); the method's name needs
+    # the registry, which imports it, so argparse takes the name as text and it is checked here.
     out = Path(args.out)
     if out.exists() and not args.overwrite:  # before minutes of training
         print(f"fit: {out} already exists; pass --overwrite to replace the model in it", file=sys.stderr)
         return 1
     study = load_study(args.data)
+    try:
+        args.method = _method(args.method)
+    except argparse.ArgumentTypeError as err:
+        args.parser.error(f"argument --method: {err}")
+
+    from .saved_model import fit_model
+    from .strategies import run_config
+
     config = run_config(study, smoke=args.smoke)
     model = fit_model(study, args.method, config, seed=args.seed,
                       progress=lambda message: print(message, file=sys.stderr, flush=True))
@@ -222,6 +230,22 @@ def _fit(args) -> int:
 
 
 def _live(args) -> int:
+    # The checks that need no model come before torch's import (about 4 s).
+    if not args.benchmark:
+        if (args.port is None) == (not args.emulate):
+            print("live: give --port URL or --emulate (one of them)", file=sys.stderr)
+            return 2
+        if args.camera == "emulated" and not args.emulate:
+            print("live: --camera emulated needs --emulate", file=sys.stderr)
+            return 2
+        if args.out.exists() and not args.overwrite:  # LiveSession's own check, before the board is opened
+            print(f"live: {args.out} already exists; pass --overwrite to replace it", file=sys.stderr)
+            return 1
+    if not (args.model / "model.json").is_file():  # load_model's own check, before its import
+        print(f"live: {args.model} is not a model folder: no model.json (make one with python -m driftlib fit)",
+              file=sys.stderr)
+        return 1
+
     from .live import LiveConfig, inference_benchmark
     from .saved_model import load_model
 
@@ -231,9 +255,6 @@ def _live(args) -> int:
         print(f"per-sample inference on one core: {result['mean_us']} us mean, {result['p99_us']} us p99, "
               f"{result['rate_khz']} kHz ({result['samples']} samples, LSTM state carried on)")
         return 0
-    if (args.port is None) == (not args.emulate):
-        print("live: give --port URL or --emulate (one of them)", file=sys.stderr)
-        return 2
     from .camera import VideoSource
     from .live import run_live
 
@@ -248,9 +269,6 @@ def _live(args) -> int:
     camera = None
     try:
         if args.camera == "emulated":
-            if rig is None:
-                print("live: --camera emulated needs --emulate", file=sys.stderr)
-                return 2
             camera = rig.camera
         elif args.camera is not None:
             camera = VideoSource(args.camera)  # a digit string is a camera index
@@ -388,12 +406,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     fit = sub.add_parser("fit", help="train a method over a study's sessions and save the final model")
     fit.add_argument("--data", type=_study_folder, required=True, help="study folder")
-    fit.add_argument("--method", type=_method, required=True, help="a registered method that trains a network (e.g. cl, or driftlib: its experts, routed)")
+    fit.add_argument("--method", required=True, help="a registered method that trains a network (e.g. cl, or driftlib: its experts, routed)")
     fit.add_argument("--out", type=Path, required=True, help="model folder to write")
     fit.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     fit.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
     fit.add_argument("--overwrite", action="store_true", help="replace the model already in --out")
-    fit.set_defaults(func=_fit)
+    fit.set_defaults(func=_fit, parser=fit)  # the parser: _fit reports a bad --method as argparse would
 
     live = sub.add_parser("live", help="angle estimates on the board's stream with a saved model")
     live.add_argument("--model", type=Path, required=True, help="model folder written by fit")

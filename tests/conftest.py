@@ -5,6 +5,13 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = ROOT.parent / "shared"
 
+#: ``python -c CLI_TELLING_TORCH <command> ...`` runs the command line and prints at exit whether
+#: torch was imported: a mistake that needs no model should not wait for torch's import (about 4 s).
+CLI_TELLING_TORCH = ("import atexit, sys\n"
+                     "atexit.register(lambda: print('torch imported' if 'torch' in sys.modules else 'no torch'))\n"
+                     "from driftlib.__main__ import main\n"
+                     "sys.exit(main(sys.argv[1:]))\n")
+
 
 @pytest.fixture(scope="session")
 def small_study(tmp_path_factory):

@@ -1,10 +1,13 @@
-"""Every mistake on the command line is one line, with exit code 2 (argparse) or 1, never a traceback."""
+"""Every mistake on the command line is one line, with exit code 2 (argparse) or 1, never a traceback.
+
+Each is answered before torch is imported (about 4 s), except a method's name, which needs the registry.
+"""
 import subprocess
 import sys
 
 import pytest
 
-from tests.conftest import ROOT
+from tests.conftest import CLI_TELLING_TORCH, ROOT
 
 BAD = [
     (["twin", "--experiments", "1", "--out", "{tmp}/t"], 2, "argument --experiments: expected an integer >= 2"),
@@ -37,15 +40,35 @@ BAD = [
     (["import", "berkeley", "{file}", "--out", "{tmp}/s", "--sample-rate-hz", "-5"], 2, "argument --sample-rate-hz"),
     (["fit", "--data", "/nonexistent", "--method", "cl", "--out", "{tmp}/m"], 2, "not a folder"),
     (["fit", "--data", "{tmp}", "--method", "cl", "--out", "{tmp}/m"], 1, "expected a train/ folder"),
+    (["fit", "--data", "{study}", "--method", "cl", "--out", "{tmp}"], 1, "already exists; pass --overwrite"),
     (["live", "--model", "{tmp}", "--emulate"], 1, "no model.json"),
+    (["live", "--model", "{tmp}", "--emulate", "--out", "{file}"], 1, "already exists; pass --overwrite"),
+    (["live", "--model", "{tmp}"], 2, "give --port URL or --emulate"),
+    (["live", "--model", "{tmp}", "--port", "loop://", "--camera", "emulated"], 2, "--camera emulated needs --emulate"),
     (["live", "--model", "{tmp}", "--seconds", "inf", "--emulate"], 2, "argument --seconds"),
     (["live", "--model", "{tmp}", "--emulate", "--drift-gate", "adwin"], 2, "argument --drift-gate: invalid choice"),
     (["frobnicate"], 2, "invalid choice"),
 ]
+#: The mistakes only the method registry (which imports torch) can tell.
+NEED_REGISTRY = [
+    (["fit", "--data", "{study}", "--method", "magic", "--out", "{tmp}/m"], 2,
+     "argument --method: unknown method 'magic'"),
+    (["bench", "--methods", "cl,magic"], 2, "argument --methods: unknown method 'magic'"),
+]
 
 
-@pytest.mark.parametrize("args, code, words", BAD, ids=[" ".join(a[:3]) for a, _, _ in BAD])
-def test_bad_arguments_are_one_line(tmp_path, args, code, words):
+@pytest.fixture(scope="module")
+def small_study(tmp_path_factory):
+    from driftlib.twin import SCENARIOS, simulate_study
+
+    folder = tmp_path_factory.mktemp("study")
+    simulate_study(SCENARIOS["small"], seed=3, out=folder)
+    return folder
+
+
+@pytest.mark.parametrize("args, code, words", BAD + NEED_REGISTRY,
+                         ids=[" ".join(a[:3]) for a, _, _ in BAD + NEED_REGISTRY])
+def test_bad_arguments_are_one_line(tmp_path, small_study, args, code, words):
     video = tmp_path / "v.avi"
     from driftlib.emulator import render_video
     import numpy as np
@@ -53,10 +76,11 @@ def test_bad_arguments_are_one_line(tmp_path, args, code, words):
     render_video(np.zeros(5), video)
     a_file = tmp_path / "a_file.txt"
     a_file.write_text("x\n")
-    argv = [a.format(tmp=tmp_path, file=a_file, video=video) for a in args]
-    result = subprocess.run([sys.executable, "-m", "driftlib", *argv], cwd=ROOT, capture_output=True, text=True,
-                            timeout=60)
+    argv = [a.format(tmp=tmp_path, file=a_file, video=video, study=small_study) for a in args]
+    result = subprocess.run([sys.executable, "-c", CLI_TELLING_TORCH, *argv], cwd=ROOT, capture_output=True,
+                            text=True, timeout=60)
     assert "Traceback" not in result.stderr
     assert result.returncode == code, result.stderr
     lines = [line for line in result.stderr.splitlines() if line.strip() and not line.startswith("emulated board")]
     assert len(lines) == 1 and words in lines[0], result.stderr
+    assert result.stdout.strip() == ("torch imported" if (args, code, words) in NEED_REGISTRY else "no torch")

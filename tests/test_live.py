@@ -171,7 +171,8 @@ def test_live_command_runs_emulated_and_prints_its_rate(model_dir, tmp_path):
     bench = subprocess.run([sys.executable, "-m", "driftlib", "live", "--model", str(model_dir), "--benchmark",
                             "--samples", "2000"], cwd=ROOT, capture_output=True, text=True)
     assert bench.returncode == 0 and "kHz" in bench.stdout
-    for args, words in ((["--model", str(tmp_path)], "no model.json"), (["--model", str(model_dir)], "--port URL or --emulate")):
+    for args, words in ((["--model", str(tmp_path), "--emulate"], "no model.json"),
+                        (["--model", str(model_dir)], "--port URL or --emulate")):
         bad = subprocess.run([sys.executable, "-m", "driftlib", "live", *args], cwd=ROOT, capture_output=True, text=True)
         assert bad.returncode in (1, 2) and words in bad.stderr and bad.stderr.count("\n") == 1
 

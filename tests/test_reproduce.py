@@ -7,7 +7,7 @@ import pytest
 
 from driftlib.methods import method_names
 from driftlib.reproduce import notebooks
-from tests.conftest import ROOT, SHARED
+from tests.conftest import CLI_TELLING_TORCH, ROOT, SHARED
 
 BERKELEY = SHARED / "data" / "public" / "berkeley_strain_sensor"
 
@@ -94,13 +94,6 @@ def test_import_then_reproduce_every_method_on_real_recordings(tmp_path):
     assert "status: **complete**" in (out / "summary.md").read_text()
 
 
-# The command line run in a process that says at its exit whether it imported torch.
-_CLI_TELLING_TORCH = ("import atexit, sys\n"
-                      "atexit.register(lambda: print('torch imported' if 'torch' in sys.modules else 'no torch'))\n"
-                      "from driftlib.__main__ import main\n"
-                      "sys.exit(main(sys.argv[1:]))\n")
-
-
 def test_bad_reproduce_arguments_are_one_line(tmp_path):
     """Each mistake is one line, found before the report folder is made; only a method name needs the registry.
 
@@ -114,7 +107,7 @@ def test_bad_reproduce_arguments_are_one_line(tmp_path):
             (["--data", "/nonexistent", "--only", "99"], "argument --data: /nonexistent is not a folder", False),
             (["--trials", "0"], "argument --trials", False),
             (["--seed", "-1"], "argument --seed", False)):
-        result = subprocess.run([sys.executable, "-c", _CLI_TELLING_TORCH, "reproduce", "--out", str(tmp_path / "r"),
+        result = subprocess.run([sys.executable, "-c", CLI_TELLING_TORCH, "reproduce", "--out", str(tmp_path / "r"),
                                  *args], cwd=ROOT, capture_output=True, text=True)
         assert result.returncode == 2 and message in result.stderr, result.stderr
         assert "Traceback" not in result.stderr and result.stderr.count("\n") == 1

@@ -309,6 +309,7 @@ def _sweep(args) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(out, index=False)
     final = table[table.metric == "rmse"].groupby(["study", "training", "method"]).value.mean().unstack()
+    print("mean final RMSE over tasks, seeds and trials (random_init: the untrained network, FWT's reference)")
     print(final.round(3).to_string())
     print(f"{len(table)} rows in {out}")
     return 0

@@ -69,7 +69,9 @@ def test_smoke_reproduce_writes_the_report(small_study, tmp_path):
     if (SHARED / "data" / "public").is_dir():
         assert {"berkeley_2.27", "thuruthel"} <= set(comparison.study)
     assert (out / "figures" / "comparison.png").stat().st_size > 1000
-    paired = pd.read_csv(out / "tables" / "paired_tests_long.csv")  # every other method against driftlib
+    against_cl = pd.read_csv(out / "tables" / "paired_tests_cl.csv")  # notebook 50: every other method against CL
+    assert set(against_cl.method) == set(method_names()) - {"cl"}
+    paired = pd.read_csv(out / "tables" / "paired_tests_long.csv")  # notebook 55: every other method against driftlib
     assert set(paired.method) == set(method_names()) - {"driftlib"} and set(paired.study) == set(comparison.study)
     # The final model of trial 0 of every method that ends with one network, ready for live.
     from driftlib.methods import get_method

@@ -57,15 +57,6 @@ NEED_REGISTRY = [
 ]
 
 
-@pytest.fixture(scope="module")
-def small_study(tmp_path_factory):
-    from driftlib.twin import SCENARIOS, simulate_study
-
-    folder = tmp_path_factory.mktemp("study")
-    simulate_study(SCENARIOS["small"], seed=3, out=folder)
-    return folder
-
-
 @pytest.mark.parametrize("args, code, words", BAD + NEED_REGISTRY,
                          ids=[" ".join(a[:3]) for a, _, _ in BAD + NEED_REGISTRY])
 def test_bad_arguments_are_one_line(tmp_path, small_study, args, code, words):

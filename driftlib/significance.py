@@ -50,15 +50,15 @@ COLUMNS = ["study", "method", "reference", "sessions", "reference_better", "medi
            "ci_low", "ci_high", "p_value", "p_value_bh", "smallest_p", "trials_reference_better", "trials"]
 
 
+def _drifted_final_rmse(results: pd.DataFrame, by: str) -> pd.DataFrame:
+    """The final model's RMSE on the drifted sessions, averaged within each ``by`` (rows) and method (columns)."""
+    final = results[(results.metric == "rmse") & (results.task > 0) & (results.method != "random_init")]
+    return final.groupby([by, "method"]).value.mean().unstack()
+
+
 def session_rmse(results: pd.DataFrame) -> pd.DataFrame:
     """Final RMSE per drifted session (rows) and method (columns), averaged over trials."""
-    final = results[(results.metric == "rmse") & (results.task > 0) & (results.method != "random_init")]
-    return final.groupby(["task", "method"]).value.mean().unstack()
-
-
-def _trial_means(results: pd.DataFrame) -> pd.DataFrame:
-    final = results[(results.metric == "rmse") & (results.task > 0) & (results.method != "random_init")]
-    return final.groupby(["trial", "method"]).value.mean().unstack()
+    return _drifted_final_rmse(results, "task")
 
 
 def _compare(sessions: pd.DataFrame, trials: pd.DataFrame, reference: str, method: str) -> dict:
@@ -90,7 +90,7 @@ def paired_table(results_by_study: dict[str, pd.DataFrame], reference: str = "dr
     """
     rows = []
     for study, results in results_by_study.items():
-        sessions, trials = session_rmse(results), _trial_means(results)
+        sessions, trials = session_rmse(results), _drifted_final_rmse(results, "trial")
         if reference not in sessions:
             continue
         part = [_compare(sessions, trials, reference, m) for m in registry_order(sessions.columns) if m != reference]

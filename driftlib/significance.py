@@ -65,19 +65,19 @@ def _compare(sessions: pd.DataFrame, trials: pd.DataFrame, reference: str, metho
     pair = sessions[[reference, method]].dropna()
     diff = (pair[method] - pair[reference]).to_numpy()
     n = len(diff)
+    nan = float("nan")
+    mean, half = (float(diff.mean()) if n else nan), nan
     if n >= 2 and np.any(diff != 0):
         p = float(stats.wilcoxon(diff, zero_method="wilcox").pvalue)
         half = stats.t.ppf(0.975, n - 1) * diff.std(ddof=1) / np.sqrt(n)
     else:  # one session, or the same numbers (e.g. a mode that reduces to another method): nothing to test
-        p, half = (1.0 if n else float("nan")), float("nan")
+        p = 1.0 if n else nan
     both = trials[[reference, method]].dropna()
     return {"method": method, "reference": reference, "sessions": n,
             "reference_better": int(np.sum(diff > 0)),
-            "median_ratio": float(np.median(pair[reference] / pair[method])) if n else float("nan"),
-            "mean_difference": float(diff.mean()) if n else float("nan"),
-            "ci_low": float(diff.mean() - half) if n else float("nan"),
-            "ci_high": float(diff.mean() + half) if n else float("nan"),
-            "p_value": p, "smallest_p": 2.0 / 2 ** n if n else float("nan"),
+            "median_ratio": float(np.median(pair[reference] / pair[method])) if n else nan,
+            "mean_difference": mean, "ci_low": mean - half, "ci_high": mean + half,
+            "p_value": p, "smallest_p": 2.0 / 2 ** n if n else nan,
             "trials_reference_better": int(np.sum(both[reference] < both[method])), "trials": len(both)}
 
 

@@ -230,3 +230,19 @@ def test_the_label_free_saved_model_cannot_learn_and_says_why(small_study):
     assert not model.can_learn and sorted(model.experts()) == [0]
     with pytest.raises(ModelFormatError, match="does not learn"):
         model.learn(np.zeros(50), np.zeros(50))
+
+
+@pytest.mark.parametrize("name, trains", [("driftlib", {"naive"}), ("driftlib_label_free", {"naive"}),
+                                          ("driftlib_no_naive_base", {"base"}),
+                                          ("driftlib_no_warm_start", {"base", "naive"})])
+def test_a_variant_trains_only_the_models_of_task_0_it_uses(small_study, name, trains):
+    """The paper's base model is trained (and its epochs logged, its seconds counted) only where an expert
+    starts from it; driftlib itself starts from the naive model."""
+    configure_torch()
+    tasks = Task.from_study(load_study(small_study))
+    shared = SharedModels(tasks, TINY, TrialSeeds(3))
+    res = get_method(name).run(tasks, TINY, shared, lambda m: None)
+    assert {k for k in ("base", "naive") if k in shared._models} == trains
+    assert res.train_seconds[0] == pytest.approx(sum(shared.seconds[k] for k in trains))
+    assert res.losses[:sum(len(shared.losses[k]) for k in trains)] == [
+        row for k in sorted(trains) for row in shared.losses[k]]

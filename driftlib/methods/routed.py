@@ -112,12 +112,18 @@ class RoutedExperts(Method):
         Without per-session experts, "expert" ``t`` is the one model as it
         stands after task ``t``.
         """
-        base, naive = shared.base(), shared.naive()
-        losses = list(shared.losses["base"]) + list(shared.losses["naive"])
-        experts = {0: naive if self.naive_base else base}
+        # The paper's base model is trained only where it is used: as the base
+        # session's expert, or as every new expert's start without the warm start.
+        starts = ["naive"] if self.naive_base else ["base"]
+        if self.experts and not self.warm_start and not self.label_free:
+            starts = sorted(set(starts) | {"base"})
+        models = {name: getattr(shared, name)() for name in starts}
+        base = models.get("base")
+        losses = [row for name in starts for row in shared.losses[name]]
+        experts = {0: models["naive" if self.naive_base else "base"]}
         sig_config = self._signatures_at(config.sample_rate_hz)
         signatures = {0: signature(tasks[0].train_voltage_v, sig_config)}
-        seconds = [shared.seconds["base"] + shared.seconds["naive"]]
+        seconds = [sum(shared.seconds[name] for name in starts)]
         if self.label_free:  # no labels after the base: the base session's expert is the only one
             return experts, signatures, losses, seconds
         for t in range(1, len(tasks)):

@@ -1,5 +1,8 @@
 from pathlib import Path
 
+# Before any test module imports numpy: driftlib pins the matrix kernels numpy's OpenBLAS loads
+# (driftlib.kernels), so the tests run the kernels a user's session does.
+import driftlib  # noqa: F401
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent

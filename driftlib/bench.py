@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import sys
 import time
 from dataclasses import replace
@@ -197,7 +198,8 @@ def bench(data_dir: Path, trials: int = 5, workers: int | None = None, grid: boo
                  progress=_say)
         out["full_grid_s"] = round(time.perf_counter() - start, 1)
     out.update({"trials": trials, "workers": workers, "tasks": len(tasks), "smoke": smoke,
-                "peak_rss_mb": peak_rss_mb(), "blas_kernels": blas_kernels(), "cpu": cpu_name()})
+                "peak_rss_mb": peak_rss_mb(), "blas_kernels": blas_kernels(),
+                "onednn_max_cpu_isa": os.environ.get("ONEDNN_MAX_CPU_ISA"), "cpu": cpu_name()})
     return out
 
 

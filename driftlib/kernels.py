@@ -1,4 +1,4 @@
-"""The CPU kernels of the matrix library, pinned so that a seed gives the same numbers on any x86-64 machine.
+"""The CPU kernels of the matrix libraries, pinned so that a seed gives the same numbers on any x86-64 machine.
 
 OpenBLAS (numpy's and scipy's; the fast engine's matrix products call
 scipy's) chooses its kernels for the CPU it is loaded on, and kernels for
@@ -21,12 +21,20 @@ this one: papermill's kernels, the grid's workers). :func:`blas_kernels`
 says which kernels a process actually uses; ``bench --json`` and every
 report's ``summary.md`` print it.
 
-What this does not pin: torch's own kernels (MKL and oneDNN, used by the
-plain loop, for predictions and for the static part's features in the
-dynamic-only phases), which differ between CPUs in the last bits (1.5e-8
-deg in a prediction here with ``MKL_CBWR=AVX2``), and numba's code, compiled
-for the host CPU (its loops do not reorder sums, so only the math library's
-functions could differ).
+:func:`pin_onednn_isa` does the same for oneDNN, which runs torch's LSTM
+on the CPU (the plain loop, predictions, the static part's features in the
+dynamic-only phases): it sets ``ONEDNN_MAX_CPU_ISA=AVX2``, the kernels it
+runs on a CPU without AVX-512. oneDNN reads it when torch first runs an
+LSTM, so it takes effect even after ``import torch``. Measured on an AMD
+EPYC with AVX-512: oneDNN's AVX-512 kernels moved a prediction of
+``rr_no_adaptive``'s plain loop by 0.012 deg (10 epochs on two tasks), so
+the test that the fast engine matches the plain loop passed on AVX2
+machines and failed there. The fast engine's predictions did not move.
+
+What this does not pin: MKL, torch's matrix library (on that CPU its default
+and its AVX2 code agree: ``MKL_ENABLE_INSTRUCTIONS=AVX2`` moved nothing),
+and numba's code, compiled for the host CPU (its loops do not reorder sums;
+``NUMBA_CPU_NAME=haswell`` moved nothing either).
 
 Example
 -------
@@ -35,6 +43,8 @@ Example
 >>> import os
 >>> pin_blas_kernels() == os.environ.get("OPENBLAS_CORETYPE")  # what driftlib's import set, or the user's
 True
+>>> pin_onednn_isa() == os.environ.get("ONEDNN_MAX_CPU_ISA")
+True
 """
 from __future__ import annotations
 
@@ -42,9 +52,11 @@ import os
 import platform
 import sys
 
-__all__ = ["PINNED_CORETYPE", "pin_blas_kernels", "blas_kernels", "cpu_name"]
+__all__ = ["PINNED_CORETYPE", "PINNED_ONEDNN_ISA", "pin_blas_kernels", "pin_onednn_isa", "blas_kernels",
+           "cpu_name"]
 
 PINNED_CORETYPE = "Haswell"
+PINNED_ONEDNN_ISA = "AVX2"
 
 
 def _cpuinfo(field: str) -> str:
@@ -67,6 +79,27 @@ def cpu_name() -> str:
     return _cpuinfo("model name") or platform.machine()
 
 
+def _pinned_here() -> bool:
+    """An x86-64 CPU with AVX2 and FMA: where the kernels are pinned."""
+    return platform.machine().lower() in ("x86_64", "amd64") and {"avx2", "fma"} <= _cpu_flags()
+
+
+def pin_onednn_isa() -> str | None:
+    """Set ``ONEDNN_MAX_CPU_ISA`` to :data:`PINNED_ONEDNN_ISA` where it applies; return the setting in force.
+
+    As :func:`pin_blas_kernels`: the user's value (or oneDNN's older name
+    for it, ``DNNL_MAX_CPU_ISA``) and ``DRIFTLIB_NATIVE_KERNELS=1`` are
+    respected, and other CPUs are left alone (None).
+    """
+    for name in ("ONEDNN_MAX_CPU_ISA", "DNNL_MAX_CPU_ISA"):
+        if name in os.environ:
+            return os.environ[name]
+    if os.environ.get("DRIFTLIB_NATIVE_KERNELS") == "1" or not _pinned_here():
+        return None
+    os.environ["ONEDNN_MAX_CPU_ISA"] = PINNED_ONEDNN_ISA
+    return PINNED_ONEDNN_ISA
+
+
 def pin_blas_kernels() -> str | None:
     """Set ``OPENBLAS_CORETYPE`` to :data:`PINNED_CORETYPE` where it applies; return the setting in force.
 
@@ -75,7 +108,7 @@ def pin_blas_kernels() -> str | None:
     """
     if "OPENBLAS_CORETYPE" in os.environ or os.environ.get("DRIFTLIB_NATIVE_KERNELS") == "1":
         return os.environ.get("OPENBLAS_CORETYPE")
-    if platform.machine().lower() not in ("x86_64", "amd64") or not {"avx2", "fma"} <= _cpu_flags():
+    if not _pinned_here():
         return None
     os.environ["OPENBLAS_CORETYPE"] = PINNED_CORETYPE
     if "numpy" in sys.modules:  # too late for this process; its children still get it

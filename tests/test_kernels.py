@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from driftlib.kernels import PINNED_CORETYPE, _cpu_flags
+from driftlib.kernels import PINNED_CORETYPE, PINNED_ONEDNN_ISA, _cpu_flags
 from tests.conftest import ROOT
 
 PROBE = "import driftlib, os; from driftlib.kernels import blas_kernels; " \
@@ -25,3 +25,25 @@ def test_importing_driftlib_pins_openblas_to_one_kernel_set_and_respects_the_use
     assert _probe(OPENBLAS_CORETYPE="Sandybridge") == ["Sandybridge", "Sandybridge"]
     native = _probe(DRIFTLIB_NATIVE_KERNELS="1")
     assert native[0] == "-" and native[1] != "unknown"
+
+
+ONEDNN_PROBE = ("import driftlib, os, torch; print(os.environ.get('ONEDNN_MAX_CPU_ISA', '-')); "
+                "torch.nn.LSTM(1, 4)(torch.zeros(3, 1))")
+
+
+def _onednn_probe(**env):
+    """The cap driftlib's import leaves in force, and the ISA oneDNN says it runs (its verbose line)."""
+    clean = {k: v for k, v in os.environ.items()
+             if k not in ("ONEDNN_MAX_CPU_ISA", "DNNL_MAX_CPU_ISA", "DRIFTLIB_NATIVE_KERNELS")}
+    out = subprocess.run([sys.executable, "-c", ONEDNN_PROBE], cwd=ROOT, env={**clean, "ONEDNN_VERBOSE": "1", **env},
+                         capture_output=True, text=True, check=True).stdout
+    isa = [line.split("isa:", 1)[1] for line in out.splitlines() if ",cpu,isa:" in line]
+    return out.splitlines()[0], isa[0] if isa else None
+
+
+@pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="pinned only on x86-64 CPUs with AVX2 and FMA")
+def test_importing_driftlib_caps_onednn_at_avx2_and_respects_the_users_choice():
+    """torch's CPU LSTM runs on oneDNN, whose AVX-512 kernels round otherwise (driftlib.kernels)."""
+    assert _onednn_probe() == (PINNED_ONEDNN_ISA, "Intel AVX2")
+    assert _onednn_probe(ONEDNN_MAX_CPU_ISA="SSE41") == ("SSE41", "Intel SSE4.1")
+    assert _onednn_probe(DRIFTLIB_NATIVE_KERNELS="1")[0] == "-"

@@ -37,8 +37,10 @@ def _onednn_probe(**env):
              if k not in ("ONEDNN_MAX_CPU_ISA", "DNNL_MAX_CPU_ISA", "DRIFTLIB_NATIVE_KERNELS")}
     out = subprocess.run([sys.executable, "-c", ONEDNN_PROBE], cwd=ROOT, env={**clean, "ONEDNN_VERBOSE": "1", **env},
                          capture_output=True, text=True, check=True).stdout
+    # oneDNN's verbose lines come through C's stdio, so their order against Python's line is not fixed.
+    ours = [line for line in out.splitlines() if not line.startswith("onednn_verbose")]
     isa = [line.split("isa:", 1)[1] for line in out.splitlines() if ",cpu,isa:" in line]
-    return out.splitlines()[0], isa[0] if isa else None
+    return ours[0], isa[0] if isa else None
 
 
 @pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="pinned only on x86-64 CPUs with AVX2 and FMA")

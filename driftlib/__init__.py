@@ -47,11 +47,13 @@ Use
   - :mod:`driftlib.saved_model` - a trained model on disk (``fit``), checked when loaded
   - :mod:`driftlib.live` - per-sample estimates, the drift gate and routing on the board's stream (``live``)
 
-And :mod:`driftlib.kernels` pins the CPU kernels of OpenBLAS and oneDNN (imported first, before numpy),
+And :mod:`driftlib.kernels` pins the CPU kernels of OpenBLAS, oneDNN and numpy (imported first, before numpy),
 so that a seed gives the same numbers on any x86-64 machine.
 """
-from .kernels import pin_blas_kernels as _pin_blas_kernels, pin_onednn_isa as _pin_onednn_isa
+from .kernels import pin_blas_kernels as _pin_blas_kernels, pin_numpy_simd as _pin_numpy_simd, \
+    pin_onednn_isa as _pin_onednn_isa
 
+_pin_numpy_simd()
 _pin_blas_kernels()
 _pin_onednn_isa()
 __version__ = "0.1.0"

@@ -22,7 +22,8 @@ and one thread per process:
   LSTM's state carried on, as ``python -m driftlib live`` runs it;
 - ``peak_rss_mb``: the largest resident memory of this process and of any
   process it started (the grid's workers);
-- ``blas_kernels``, ``cpu``: the matrix kernels OpenBLAS used and the CPU
+- ``blas_kernels``, ``onednn_max_cpu_isa``, ``numpy_simd``, ``cpu``: the
+  kernels OpenBLAS used, oneDNN's cap, numpy's code path and the CPU
   (:mod:`driftlib.kernels`): timings, and the last bits of the numbers,
   belong to them.
 """
@@ -38,7 +39,7 @@ from pathlib import Path
 
 from .benchmark import GridConfig, available_cores, configure_torch, run_grid
 from .hysteresis import ensure_base
-from .kernels import blas_kernels, cpu_name
+from .kernels import blas_kernels, cpu_name, numpy_simd
 from .live import inference_benchmark
 from .methods import get_method, resolve
 from .methods.base import InputCorrection
@@ -199,7 +200,8 @@ def bench(data_dir: Path, trials: int = 5, workers: int | None = None, grid: boo
         out["full_grid_s"] = round(time.perf_counter() - start, 1)
     out.update({"trials": trials, "workers": workers, "tasks": len(tasks), "smoke": smoke,
                 "peak_rss_mb": peak_rss_mb(), "blas_kernels": blas_kernels(),
-                "onednn_max_cpu_isa": os.environ.get("ONEDNN_MAX_CPU_ISA"), "cpu": cpu_name()})
+                "onednn_max_cpu_isa": os.environ.get("ONEDNN_MAX_CPU_ISA"), "numpy_simd": numpy_simd(),
+                "cpu": cpu_name()})
     return out
 
 

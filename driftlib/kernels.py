@@ -1,4 +1,4 @@
-"""The CPU kernels of the matrix libraries, pinned so that a seed gives the same numbers on any x86-64 machine.
+"""The CPU kernels of the matrix libraries and numpy, pinned so that a seed gives the same numbers on any x86-64 machine.
 
 OpenBLAS (numpy's and scipy's; the fast engine's matrix products call
 scipy's) chooses its kernels for the CPU it is loaded on, and kernels for
@@ -31,6 +31,18 @@ EPYC with AVX-512: oneDNN's AVX-512 kernels moved a prediction of
 the test that the fast engine matches the plain loop passed on AVX2
 machines and failed there. The fast engine's predictions did not move.
 
+:func:`pin_numpy_simd` turns off numpy's own AVX-512 code paths
+(``NPY_DISABLE_CPU_FEATURES``), so that numpy runs its AVX2 code there as
+on any AVX2 CPU. Its sorts differ by path in the order they leave equal
+values, and ``scipy.signal.find_peaks`` keeps, of two equal peaks closer
+than its ``distance``, the one its ``argsort`` puts last. Measured on that
+EPYC: on Berkeley 2.27 (a quantised signal) one training recording has two
+equal peaks 4 samples apart, its signature's pulse period came out 648
+samples with AVX-512 and 652 without, a later expert started from another
+one, and five trials of ``driftlib`` gave 1.90 +- 0.22 deg instead of the
+AVX2 machines' 1.90 +- 0.16. Like OpenBLAS, numpy reads the variable when
+it is imported.
+
 What this does not pin: MKL, torch's matrix library (on that CPU its default
 and its AVX2 code agree: ``MKL_ENABLE_INSTRUCTIONS=AVX2`` moved nothing),
 and numba's code, compiled for the host CPU (its loops do not reorder sums;
@@ -45,6 +57,8 @@ Example
 True
 >>> pin_onednn_isa() == os.environ.get("ONEDNN_MAX_CPU_ISA")
 True
+>>> pin_numpy_simd() == os.environ.get("NPY_DISABLE_CPU_FEATURES")
+True
 """
 from __future__ import annotations
 
@@ -52,11 +66,14 @@ import os
 import platform
 import sys
 
-__all__ = ["PINNED_CORETYPE", "PINNED_ONEDNN_ISA", "pin_blas_kernels", "pin_onednn_isa", "blas_kernels",
-           "cpu_name"]
+__all__ = ["PINNED_CORETYPE", "PINNED_ONEDNN_ISA", "NUMPY_AVX512_TARGETS", "pin_blas_kernels", "pin_onednn_isa",
+           "pin_numpy_simd", "numpy_simd", "blas_kernels", "cpu_name"]
 
 PINNED_CORETYPE = "Haswell"
 PINNED_ONEDNN_ISA = "AVX2"
+# numpy 2's dispatch targets above AVX2 on x86-64 (numpy.show_runtime() lists those a CPU has);
+# numpy ignores a name the CPU lacks, so the same value serves every machine.
+NUMPY_AVX512_TARGETS = "X86_V4 AVX512_ICL AVX512_SPR"
 
 
 def _cpuinfo(field: str) -> str:
@@ -98,6 +115,40 @@ def pin_onednn_isa() -> str | None:
         return None
     os.environ["ONEDNN_MAX_CPU_ISA"] = PINNED_ONEDNN_ISA
     return PINNED_ONEDNN_ISA
+
+
+def pin_numpy_simd() -> str | None:
+    """Set ``NPY_DISABLE_CPU_FEATURES`` to :data:`NUMPY_AVX512_TARGETS` where it applies; return the setting in force.
+
+    As :func:`pin_blas_kernels`: a user's ``NPY_DISABLE_CPU_FEATURES`` or
+    ``NPY_ENABLE_CPU_FEATURES`` and ``DRIFTLIB_NATIVE_KERNELS=1`` are
+    respected (the user's value, or None, is returned), and other CPUs are
+    left alone. Imported after numpy, it warns where numpy already runs its
+    AVX-512 code.
+    """
+    if "NPY_DISABLE_CPU_FEATURES" in os.environ or "NPY_ENABLE_CPU_FEATURES" in os.environ \
+            or os.environ.get("DRIFTLIB_NATIVE_KERNELS") == "1":
+        return os.environ.get("NPY_DISABLE_CPU_FEATURES")
+    if not _pinned_here():
+        return None
+    os.environ["NPY_DISABLE_CPU_FEATURES"] = NUMPY_AVX512_TARGETS
+    if "numpy" in sys.modules and numpy_simd() not in ("X86_V3", "unknown"):
+        import warnings
+
+        warnings.warn(f"numpy was imported before driftlib, so it runs its {numpy_simd()} code here, not its "
+                      "AVX2 code: sorts may order equal values otherwise than on other machines (import driftlib "
+                      f"first, or set NPY_DISABLE_CPU_FEATURES=\"{NUMPY_AVX512_TARGETS}\")", stacklevel=3)
+    return NUMPY_AVX512_TARGETS
+
+
+def numpy_simd() -> str:
+    """The highest of numpy's x86-64 dispatch levels in use here, e.g. ``"X86_V3"`` (AVX2), else "unknown"."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # numpy 1 (other names) or another build
+        return "unknown"
+    levels = [name for name in ("X86_V2", "X86_V3", "X86_V4", "AVX512_ICL", "AVX512_SPR") if features.get(name)]
+    return levels[-1] if levels else "unknown"
 
 
 def pin_blas_kernels() -> str | None:

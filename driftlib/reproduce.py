@@ -97,12 +97,13 @@ def select_notebooks(only: tuple = (), folder: Path = NOTEBOOKS) -> list[Path]:
 
 def _write_summary(out: Path, status: str, done: list[tuple[str, float]], error: str = "",
                    peak_mb: float | None = None) -> None:
-    from .kernels import blas_kernels, cpu_name
+    from .kernels import blas_kernels, cpu_name, numpy_simd
 
     lines = ["# driftlib report", "", f"status: **{status}**", "",
              # Other kernels, other last bits, another draw of the chaotic trainings (driftlib.kernels).
              f"matrix kernels: OpenBLAS {blas_kernels()} (OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', 'unset')}), "
-             f"oneDNN ONEDNN_MAX_CPU_ISA={os.environ.get('ONEDNN_MAX_CPU_ISA', 'unset')}; "
+             f"oneDNN ONEDNN_MAX_CPU_ISA={os.environ.get('ONEDNN_MAX_CPU_ISA', 'unset')}, "
+             f"numpy {numpy_simd()} (NPY_DISABLE_CPU_FEATURES={os.environ.get('NPY_DISABLE_CPU_FEATURES', 'unset')}); "
              f"CPU: {cpu_name()}", ""]
     if peak_mb is not None:
         lines += [f"total {sum(s for _, s in done):.0f} s; peak resident memory {peak_mb} MB", ""]

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from driftlib.kernels import PINNED_CORETYPE, PINNED_ONEDNN_ISA, _cpu_flags
+from driftlib.kernels import NUMPY_AVX512_TARGETS, PINNED_CORETYPE, PINNED_ONEDNN_ISA, _cpu_flags
 from tests.conftest import ROOT
 
 PROBE = "import driftlib, os; from driftlib.kernels import blas_kernels; " \
@@ -49,3 +49,47 @@ def test_importing_driftlib_caps_onednn_at_avx2_and_respects_the_users_choice():
     assert _onednn_probe() == (PINNED_ONEDNN_ISA, "Intel AVX2")
     assert _onednn_probe(ONEDNN_MAX_CPU_ISA="SSE41") == ("SSE41", "Intel SSE4.1")
     assert _onednn_probe(DRIFTLIB_NATIVE_KERNELS="1")[0] == "-"
+
+
+NUMPY_PROBE = ("import driftlib, os; from driftlib.kernels import numpy_simd; "
+               "print(os.environ.get('NPY_DISABLE_CPU_FEATURES', '-').replace(' ', '+'), numpy_simd())")
+
+
+def _numpy_probe(**env):
+    clean = {k: v for k, v in os.environ.items()
+             if k not in ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES", "DRIFTLIB_NATIVE_KERNELS")}
+    out = subprocess.run([sys.executable, "-c", NUMPY_PROBE], cwd=ROOT, env={**clean, **env},
+                         capture_output=True, text=True, check=True)
+    return out.stdout.split()
+
+
+@pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="pinned only on x86-64 CPUs with AVX2 and FMA")
+def test_importing_driftlib_keeps_numpy_on_its_avx2_code_and_respects_the_users_choice():
+    """numpy's AVX-512 sorts leave equal values in another order, which moved a signature (driftlib.kernels)."""
+    assert _numpy_probe() == [NUMPY_AVX512_TARGETS.replace(" ", "+"), "X86_V3"]
+    assert _numpy_probe(NPY_DISABLE_CPU_FEATURES="X86_V3 X86_V4 AVX512_ICL") == ["X86_V3+X86_V4+AVX512_ICL", "X86_V2"]
+    native = _numpy_probe(DRIFTLIB_NATIVE_KERNELS="1")
+    assert native[0] == "-" and native[1] == ("X86_V3" if "avx512f" not in _cpu_flags() else native[1])
+
+
+@pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="pinned only on x86-64 CPUs with AVX2 and FMA")
+def test_a_signature_with_two_equal_peaks_gets_the_period_of_numpys_avx2_sort():
+    """What the pin is for: of two equal peaks closer than ``distance``, find_peaks keeps the one argsort puts last.
+
+    This recording has 377 local maxima, many equal, so argsort takes numpy's SIMD sort, whose AVX-512
+    and AVX2 versions order equal values differently. With the AVX2 sort the first pulse's earlier top
+    (304) is kept; on an AVX-512 CPU without the pin the later one (308), and the period is 641 samples,
+    as Berkeley 2.27's third session's came out 648 against the AVX2 machines' 652.
+    """
+    import numpy as np
+
+    from driftlib.kernels import numpy_simd
+    from driftlib.signature import SignatureConfig, signature
+
+    assert numpy_simd() == "X86_V3", "this test process runs numpy's non-AVX2 code: was driftlib imported first?"
+    rng = np.random.default_rng(4)
+    x = np.round(rng.normal(0, 0.02, 1300), 2)  # quantised noise: a local maximum every few samples
+    for centre in (304, 950):
+        x[centre - 40:centre + 41] += 1.0 - np.abs(np.arange(-40, 41)) / 40
+    x[304] = x[308] = np.round(x.max() + 0.1, 2)  # the first pulse's two equal tops, 4 samples apart
+    assert signature(x, SignatureConfig(min_pulse_samples=30)).period_samples == 949 - 304  # the second's peak: 949

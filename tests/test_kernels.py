@@ -67,7 +67,8 @@ def _numpy_probe(**env):
 def test_importing_driftlib_keeps_numpy_on_its_avx2_code_and_respects_the_users_choice():
     """numpy's AVX-512 sorts leave equal values in another order, which moved a signature (driftlib.kernels)."""
     assert _numpy_probe() == [NUMPY_AVX512_TARGETS.replace(" ", "+"), "X86_V3"]
-    assert _numpy_probe(NPY_DISABLE_CPU_FEATURES="X86_V3 X86_V4 AVX512_ICL") == ["X86_V3+X86_V4+AVX512_ICL", "X86_V2"]
+    mine = "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"
+    assert _numpy_probe(NPY_DISABLE_CPU_FEATURES=mine) == [mine.replace(" ", "+"), "X86_V2"]
     native = _numpy_probe(DRIFTLIB_NATIVE_KERNELS="1")
     assert native[0] == "-" and native[1] == ("X86_V3" if "avx512f" not in _cpu_flags() else native[1])
 

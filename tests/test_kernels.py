@@ -70,7 +70,8 @@ def test_importing_driftlib_keeps_numpy_on_its_avx2_code_and_respects_the_users_
     mine = "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"
     assert _numpy_probe(NPY_DISABLE_CPU_FEATURES=mine) == [mine.replace(" ", "+"), "X86_V2"]
     native = _numpy_probe(DRIFTLIB_NATIVE_KERNELS="1")
-    assert native[0] == "-" and native[1] == ("X86_V3" if "avx512f" not in _cpu_flags() else native[1])
+    assert native[0] == "-"
+    assert native[1] in (("X86_V4", "AVX512_ICL", "AVX512_SPR") if "avx512f" in _cpu_flags() else ("X86_V3",))
 
 
 @pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="pinned only on x86-64 CPUs with AVX2 and FMA")

@@ -1,4 +1,4 @@
-"""The matrix library's CPU kernels are pinned when driftlib is imported (driftlib.kernels)."""
+"""OpenBLAS's kernels, oneDNN's ISA and numpy's code path are pinned when driftlib is imported (driftlib.kernels)."""
 import os
 import subprocess
 import sys
@@ -8,18 +8,27 @@ import pytest
 from driftlib.kernels import NUMPY_AVX512_TARGETS, PINNED_CORETYPE, PINNED_ONEDNN_ISA, _cpu_flags
 from tests.conftest import ROOT
 
+# The pins apply on x86-64 CPUs with AVX2 and FMA only (driftlib.kernels._pinned_here).
+pinned_cpus_only = pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(),
+                                      reason="pinned only on x86-64 CPUs with AVX2 and FMA")
+
+
+def _run(code: str, unset: tuple, **env) -> str:
+    """The standard output of ``python -c code`` in a fresh process, without the variables ``unset``, with ``env``."""
+    clean = {k: v for k, v in os.environ.items() if k not in unset + ("DRIFTLIB_NATIVE_KERNELS",)}
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, env={**clean, **env},
+                          capture_output=True, text=True, check=True).stdout
+
+
 PROBE = "import driftlib, os; from driftlib.kernels import blas_kernels; " \
         "print(os.environ.get('OPENBLAS_CORETYPE', '-'), blas_kernels())"
 
 
 def _probe(**env):
-    clean = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "DRIFTLIB_NATIVE_KERNELS")}
-    out = subprocess.run([sys.executable, "-c", PROBE], cwd=ROOT, env={**clean, **env},
-                         capture_output=True, text=True, check=True)
-    return out.stdout.split()
+    return _run(PROBE, ("OPENBLAS_CORETYPE",), **env).split()
 
 
-@pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="pinned only on x86-64 CPUs with AVX2 and FMA")
+@pinned_cpus_only
 def test_importing_driftlib_pins_openblas_to_one_kernel_set_and_respects_the_users_choice():
     assert _probe() == [PINNED_CORETYPE, PINNED_CORETYPE]
     assert _probe(OPENBLAS_CORETYPE="Sandybridge") == ["Sandybridge", "Sandybridge"]
@@ -33,17 +42,14 @@ ONEDNN_PROBE = ("import driftlib, os, torch; print(os.environ.get('ONEDNN_MAX_CP
 
 def _onednn_probe(**env):
     """The cap driftlib's import leaves in force, and the ISA oneDNN says it runs (its verbose line)."""
-    clean = {k: v for k, v in os.environ.items()
-             if k not in ("ONEDNN_MAX_CPU_ISA", "DNNL_MAX_CPU_ISA", "DRIFTLIB_NATIVE_KERNELS")}
-    out = subprocess.run([sys.executable, "-c", ONEDNN_PROBE], cwd=ROOT, env={**clean, "ONEDNN_VERBOSE": "1", **env},
-                         capture_output=True, text=True, check=True).stdout
+    out = _run(ONEDNN_PROBE, ("ONEDNN_MAX_CPU_ISA", "DNNL_MAX_CPU_ISA"), ONEDNN_VERBOSE="1", **env)
     # oneDNN's verbose lines come through C's stdio, so their order against Python's line is not fixed.
     ours = [line for line in out.splitlines() if not line.startswith("onednn_verbose")]
     isa = [line.split("isa:", 1)[1] for line in out.splitlines() if ",cpu,isa:" in line]
     return ours[0], isa[0] if isa else None
 
 
-@pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="pinned only on x86-64 CPUs with AVX2 and FMA")
+@pinned_cpus_only
 def test_importing_driftlib_caps_onednn_at_avx2_and_respects_the_users_choice():
     """torch's CPU LSTM runs on oneDNN, whose AVX-512 kernels round otherwise (driftlib.kernels)."""
     assert _onednn_probe() == (PINNED_ONEDNN_ISA, "Intel AVX2")
@@ -56,14 +62,10 @@ NUMPY_PROBE = ("import driftlib, os; from driftlib.kernels import numpy_simd; "
 
 
 def _numpy_probe(**env):
-    clean = {k: v for k, v in os.environ.items()
-             if k not in ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES", "DRIFTLIB_NATIVE_KERNELS")}
-    out = subprocess.run([sys.executable, "-c", NUMPY_PROBE], cwd=ROOT, env={**clean, **env},
-                         capture_output=True, text=True, check=True)
-    return out.stdout.split()
+    return _run(NUMPY_PROBE, ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES"), **env).split()
 
 
-@pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="pinned only on x86-64 CPUs with AVX2 and FMA")
+@pinned_cpus_only
 def test_importing_driftlib_keeps_numpy_on_its_avx2_code_and_respects_the_users_choice():
     """numpy's AVX-512 sorts leave equal values in another order, which moved a signature (driftlib.kernels)."""
     assert _numpy_probe() == [NUMPY_AVX512_TARGETS.replace(" ", "+"), "X86_V3"]
@@ -74,7 +76,7 @@ def test_importing_driftlib_keeps_numpy_on_its_avx2_code_and_respects_the_users_
     assert native[1] in (("X86_V4", "AVX512_ICL", "AVX512_SPR") if "avx512f" in _cpu_flags() else ("X86_V3",))
 
 
-@pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="pinned only on x86-64 CPUs with AVX2 and FMA")
+@pinned_cpus_only
 def test_a_signature_with_two_equal_peaks_gets_the_period_of_numpys_avx2_sort():
     """What the pin is for: of two equal peaks closer than ``distance``, find_peaks keeps the one argsort puts last.
 

@@ -36,9 +36,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.signal import find_peaks
 
 from .hysteresis import loop_area_v_deg, split_cycles
+from .peaks import separated_peaks
 from .study import PAPER_SAMPLE_RATE_HZ, checked_sample_rate_hz, samples_at_rate
 
 __all__ = ["PUBLISHED", "ACCEPTED", "PUBLISHED_NAIVE", "recording_statistics", "study_statistics",
@@ -124,8 +124,7 @@ def _analysis_rate_hz(frame: pd.DataFrame, sample_rate_hz: float) -> float:
 
 def _pulse_peaks(angle_deg: np.ndarray, sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> np.ndarray:
     spacing = samples_at_rate(MIN_PULSE_SPACING_SAMPLES, sample_rate_hz)
-    peaks, _ = find_peaks(angle_deg, prominence=4.0, distance=spacing)
-    return peaks
+    return separated_peaks(angle_deg, spacing, 4.0)
 
 
 def recording_statistics(frame: pd.DataFrame, sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> dict:

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy.signal import find_peaks
 
+from .peaks import separated_peaks
 from .study import PAPER_SAMPLE_RATE_HZ, samples_at_rate
 
 __all__ = ["loop_area_v_deg", "shoelace_area", "split_cycles", "cycle_areas_v_deg",
@@ -57,7 +57,7 @@ def split_cycles(angle_deg, min_prominence_deg: float = 3.0,
     for 30 Hz; :func:`hysteresis_table` scales it to the study's rate).
     """
     angle = np.asarray(angle_deg, float)
-    peaks, _ = find_peaks(angle, prominence=min_prominence_deg, distance=min_distance_samples)
+    peaks = separated_peaks(angle, min_distance_samples, min_prominence_deg)
     if len(peaks) == 0:
         return []
     bounds = [0] + [int(a + np.argmin(angle[a:b])) for a, b in zip(peaks[:-1], peaks[1:])] + [len(angle)]

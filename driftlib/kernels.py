@@ -40,10 +40,12 @@ EPYC: on Berkeley 2.27 (a quantised signal) one training recording has two
 equal peaks 4 samples apart, its signature's pulse period came out 648
 samples with AVX-512 and 652 without, a later expert started from another
 one, and five trials of ``driftlib`` gave 1.90 +- 0.22 deg instead of the
-AVX2 machines' 1.90 +- 0.16. It also takes numpy's float64 ``log`` and
-``exp`` off their AVX-512 code, which differed from the AVX2 code in the
-last bit on 0.4 % of values there. Like OpenBLAS, numpy reads the variable
-when it is imported.
+AVX2 machines' 1.90 +- 0.16. driftlib's own peaks no longer depend on the
+sort (:mod:`driftlib.peaks` settles ties by position), but the pin stays
+for what else runs numpy's sorts on tied values, and for numpy's float64
+``log`` and ``exp``, whose AVX-512 code differed from the AVX2 code in
+the last bit on 0.4 % of values there. Like OpenBLAS, numpy reads the
+variable when it is imported.
 
 What this does not pin: MKL, torch's matrix library (on that CPU its default
 and its AVX2 code agree: ``MKL_ENABLE_INSTRUCTIONS=AVX2`` moved nothing),

@@ -44,9 +44,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import find_peaks
 from scipy.stats import wasserstein_distance
 
+from .peaks import separated_peaks
 from .study import rescale_sample_counts
 
 __all__ = ["SignatureConfig", "Signature", "signature", "distance", "level_set_distance", "level_subset_distance",
@@ -170,7 +170,7 @@ def signature(voltage_v, config: SignatureConfig = SignatureConfig()) -> Signatu
     for x in v.T:
         rest = float(np.percentile(x, config.rest_percentile))
         span = float(np.ptp(x)) or 1.0
-        peaks, _ = find_peaks(x, prominence=config.prominence * span, distance=config.min_pulse_samples)
+        peaks = separated_peaks(x, config.min_pulse_samples, config.prominence * span)
         levels.append(x[peaks] - rest)
         rests.append(rest)
         if len(peaks) > 1:

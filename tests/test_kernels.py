@@ -67,33 +67,10 @@ def _numpy_probe(**env):
 
 @pinned_cpus_only
 def test_importing_driftlib_keeps_numpy_on_its_avx2_code_and_respects_the_users_choice():
-    """numpy's AVX-512 sorts leave equal values in another order, which moved a signature (driftlib.kernels)."""
+    """numpy's AVX-512 sorts and float64 log/exp differ from its AVX2 code (driftlib.kernels)."""
     assert _numpy_probe() == [NUMPY_AVX512_TARGETS.replace(" ", "+"), "X86_V3"]
     mine = "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"
     assert _numpy_probe(NPY_DISABLE_CPU_FEATURES=mine) == [mine.replace(" ", "+"), "X86_V2"]
     native = _numpy_probe(DRIFTLIB_NATIVE_KERNELS="1")
     assert native[0] == "-"
     assert native[1] in (("X86_V4", "AVX512_ICL", "AVX512_SPR") if "avx512f" in _cpu_flags() else ("X86_V3",))
-
-
-@pinned_cpus_only
-def test_a_signature_with_two_equal_peaks_gets_the_period_of_numpys_avx2_sort():
-    """What the pin is for: of two equal peaks closer than ``distance``, find_peaks keeps the one argsort puts last.
-
-    This recording has 377 local maxima, many equal, so argsort takes numpy's SIMD sort, whose AVX-512
-    and AVX2 versions order equal values differently. With the AVX2 sort the first pulse's earlier top
-    (304) is kept; on an AVX-512 CPU without the pin the later one (308), and the period is 641 samples,
-    as Berkeley 2.27's third session's came out 648 against the AVX2 machines' 652.
-    """
-    import numpy as np
-
-    from driftlib.kernels import numpy_simd
-    from driftlib.signature import SignatureConfig, signature
-
-    assert numpy_simd() == "X86_V3", "this test process runs numpy's non-AVX2 code: was driftlib imported first?"
-    rng = np.random.default_rng(4)
-    x = np.round(rng.normal(0, 0.02, 1300), 2)  # quantised noise: a local maximum every few samples
-    for centre in (304, 950):
-        x[centre - 40:centre + 41] += 1.0 - np.abs(np.arange(-40, 41)) / 40
-    x[304] = x[308] = np.round(x.max() + 0.1, 2)  # the first pulse's two equal tops, 4 samples apart
-    assert signature(x, SignatureConfig(min_pulse_samples=30)).period_samples == 949 - 304  # the second's peak: 949

@@ -18,6 +18,7 @@ Data
   - :mod:`driftlib.datasets` - public recordings of other soft sensors, imported as studies
   - :mod:`driftlib.calibration` - the twin against the published statistics
   - :mod:`driftlib.hysteresis` - loop areas and the choice of the base
+  - :mod:`driftlib.peaks` - pulse peaks at least a distance apart, ties settled by position (not by numpy's sort)
   - :mod:`driftlib.plots` - figures of the study and of the hysteresis analysis
 
 Methods

@@ -4,10 +4,10 @@
 and drops every other one within ``d`` samples of a kept one. Of two *equal*
 maxima it keeps the one ``np.argsort`` puts last, and numpy's sort leaves
 equal values in an order that depends on the code it runs: its AVX-512 and
-AVX2 sorts (x86-simd-sort, taken for arrays of more than a few hundred
-values) order them differently, and so may another CPU's or another numpy
-release's. Quantised recordings have such ties often: a 12-bit ADC reads a
-pulse's top as a run of equal codes with noise between them. On Berkeley
+AVX2 sorts (taken for arrays longer than a few hundred values) order them
+differently, and so may another CPU's or another numpy release's.
+Quantised recordings have such ties often: an ADC reads a pulse's top as
+a run of equal codes with noise between them. On Berkeley
 2.27 one session's pulse period came out 648 samples on an AVX-512 CPU and
 652 on AVX2 ones, and an expert was then started from another session's.
 

@@ -1,3 +1,6 @@
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 # Before any test module imports numpy: driftlib pins the matrix kernels numpy's OpenBLAS loads
@@ -14,6 +17,16 @@ CLI_TELLING_TORCH = ("import atexit, sys\n"
                      "atexit.register(lambda: print('torch imported' if 'torch' in sys.modules else 'no torch'))\n"
                      "from driftlib.__main__ import main\n"
                      "sys.exit(main(sys.argv[1:]))\n")
+
+
+def python_output(code: str, unset: tuple = (), **env) -> str:
+    """The standard output of ``python -c code`` in a fresh process, without the variables ``unset``, with ``env``.
+
+    ``DRIFTLIB_NATIVE_KERNELS`` is always removed, so the process pins its kernels unless ``env`` says otherwise.
+    """
+    clean = {k: v for k, v in os.environ.items() if k not in unset + ("DRIFTLIB_NATIVE_KERNELS",)}
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, env={**clean, **env},
+                          capture_output=True, text=True, check=True).stdout
 
 
 @pytest.fixture(scope="session")

@@ -1,31 +1,19 @@
 """OpenBLAS's kernels, oneDNN's ISA and numpy's code path are pinned when driftlib is imported (driftlib.kernels)."""
-import os
-import subprocess
-import sys
-
 import pytest
 
 from driftlib.kernels import NUMPY_AVX512_TARGETS, PINNED_CORETYPE, PINNED_ONEDNN_ISA, _cpu_flags
-from tests.conftest import ROOT
+from tests.conftest import python_output
 
 # The pins apply on x86-64 CPUs with AVX2 and FMA only (driftlib.kernels._pinned_here).
 pinned_cpus_only = pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(),
                                       reason="pinned only on x86-64 CPUs with AVX2 and FMA")
-
-
-def _run(code: str, unset: tuple, **env) -> str:
-    """The standard output of ``python -c code`` in a fresh process, without the variables ``unset``, with ``env``."""
-    clean = {k: v for k, v in os.environ.items() if k not in unset + ("DRIFTLIB_NATIVE_KERNELS",)}
-    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, env={**clean, **env},
-                          capture_output=True, text=True, check=True).stdout
-
 
 PROBE = "import driftlib, os; from driftlib.kernels import blas_kernels; " \
         "print(os.environ.get('OPENBLAS_CORETYPE', '-'), blas_kernels())"
 
 
 def _probe(**env):
-    return _run(PROBE, ("OPENBLAS_CORETYPE",), **env).split()
+    return python_output(PROBE, ("OPENBLAS_CORETYPE",), **env).split()
 
 
 @pinned_cpus_only
@@ -42,7 +30,7 @@ ONEDNN_PROBE = ("import driftlib, os, torch; print(os.environ.get('ONEDNN_MAX_CP
 
 def _onednn_probe(**env):
     """The cap driftlib's import leaves in force, and the ISA oneDNN says it runs (its verbose line)."""
-    out = _run(ONEDNN_PROBE, ("ONEDNN_MAX_CPU_ISA", "DNNL_MAX_CPU_ISA"), ONEDNN_VERBOSE="1", **env)
+    out = python_output(ONEDNN_PROBE, ("ONEDNN_MAX_CPU_ISA", "DNNL_MAX_CPU_ISA"), ONEDNN_VERBOSE="1", **env)
     # oneDNN's verbose lines come through C's stdio, so their order against Python's line is not fixed.
     ours = [line for line in out.splitlines() if not line.startswith("onednn_verbose")]
     isa = [line.split("isa:", 1)[1] for line in out.splitlines() if ",cpu,isa:" in line]
@@ -62,7 +50,7 @@ NUMPY_PROBE = ("import driftlib, os; from driftlib.kernels import numpy_simd; "
 
 
 def _numpy_probe(**env):
-    return _run(NUMPY_PROBE, ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES"), **env).split()
+    return python_output(NUMPY_PROBE, ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES"), **env).split()
 
 
 @pinned_cpus_only

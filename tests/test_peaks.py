@@ -4,7 +4,7 @@ import pytest
 from scipy.signal import find_peaks
 
 from driftlib.peaks import separated_peaks
-from tests.test_kernels import _run
+from tests.conftest import python_output
 
 
 @pytest.mark.parametrize("seed", range(40))
@@ -16,6 +16,11 @@ def test_without_equal_maxima_the_peaks_are_scipys(seed):
     prominence = None if seed % 3 == 0 else float(rng.uniform(0, 5))
     expected, _ = find_peaks(x, distance=distance, prominence=prominence)
     np.testing.assert_array_equal(separated_peaks(x, distance, prominence), expected)
+
+
+def test_a_distance_below_one_sample_is_refused():
+    with pytest.raises(ValueError, match="distance must be at least 1 sample, got 0.5"):
+        separated_peaks(np.zeros(10), 0.5)
 
 
 def _pulses_with_flat_tops(centres, top_samples, n=1600, seed=0):
@@ -65,8 +70,8 @@ def test_two_equal_tops_give_one_period_whichever_sort_numpy_runs():
     its AVX-512 sort the later (308). The run with numpy's own choice of code takes its AVX-512 sort where
     the CPU has it, so there the test also shows the case is one where the sorts differ.
     """
-    pinned = _run(PERIODS, ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES")).split()
-    native = _run(PERIODS, ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES"),
+    pinned = python_output(PERIODS, ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES")).split()
+    native = python_output(PERIODS, ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES"),
                   NPY_DISABLE_CPU_FEATURES="").split()
     assert pinned[2:] == native[2:] == ["308", "641.0"]
     if native[0] in ("X86_V4", "AVX512_ICL", "AVX512_SPR"):  # numpy runs its AVX-512 code here

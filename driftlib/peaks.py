@@ -50,6 +50,8 @@ def separated_peaks(x, distance: float, prominence: float | None = None) -> np.n
     if distance < 1:
         raise ValueError(f"distance must be at least 1 sample, got {distance!r}")
     candidates, _ = find_peaks(x)
+    if len(candidates) == 0:  # a flat or monotonic stretch (a silent sensor, a still finger): no pulse
+        return candidates
     spacing = int(np.ceil(distance))
     height = x[candidates]
     # The tops: runs of equal heights, each maximum closer than ``spacing`` to the next of its height.

@@ -23,16 +23,19 @@ def test_a_distance_below_one_sample_is_refused():
         separated_peaks(np.zeros(10), 0.5)
 
 
-@pytest.mark.parametrize("x", [np.zeros(700), np.linspace(0.0, 0.3, 700), np.array([]), np.array([0.0, 1.0, 0.0])])
-def test_a_recording_without_a_separated_pulse_has_no_peaks_and_a_signature_without_levels(x):
+@pytest.mark.parametrize("x", [np.zeros(700), np.linspace(0.0, 0.3, 700), np.array([])])
+def test_a_recording_without_a_local_maximum_has_no_peaks_and_a_signature_without_levels(x):
     """A silent sensor or a still finger: find_peaks' empty answer, not an error (the live gate sees such windows)."""
     from driftlib.signature import signature
 
-    expected, _ = find_peaks(x, distance=30, prominence=0.5)
-    np.testing.assert_array_equal(separated_peaks(x, 30, 0.5), expected)
-    if len(x) and not len(expected):
+    assert len(separated_peaks(x, 30, 0.5)) == len(find_peaks(x, distance=30, prominence=0.5)[0]) == 0
+    if len(x):
         sig = signature(x)
         assert len(sig.levels[0]) == 0 and np.isnan(sig.period_samples)
+
+
+def test_a_single_local_maximum_is_kept():
+    np.testing.assert_array_equal(separated_peaks(np.array([0.0, 1.0, 0.0]), 30, 0.5), [1])
 
 
 def _pulses_with_flat_tops(centres, top_samples, n=1600, seed=0):

@@ -73,6 +73,8 @@ def test_import_command_errors_are_one_line(tmp_path):
                               cwd=ROOT, capture_output=True, text=True)
     missing = run("berkeley", tmp_path / "no.csv", tmp_path / "no2.csv", "--out", tmp_path / "s")
     assert missing.returncode == 1 and missing.stderr.count("\n") == 1 and "session file is missing" in missing.stderr
+    alone = run("berkeley", tmp_path / "no.csv", "--out", tmp_path / "s")  # the file is named, not the count
+    assert alone.returncode == 1 and "no.csv: session file is missing" in alone.stderr
     segments = run("thuruthel", tmp_path / "x.mat", "--out", tmp_path / "s", "--segments", "1")
     assert segments.returncode == 2 and "segments must be an integer >= 2" in segments.stderr
     assert "Traceback" not in missing.stderr + segments.stderr

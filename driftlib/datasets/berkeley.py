@@ -120,6 +120,9 @@ def import_berkeley(sources, out: str | Path, config: BerkeleyConfig = BerkeleyC
     hysteresis analysis picks the least hysteretic one).
     """
     paths = [Path(p) for p in sources]
+    for path in paths:  # a mistyped name first: "needs 2 sessions" would hide it
+        if not path.is_file():
+            raise StudyFormatError("session file is missing", path)
     if len(paths) < 2:
         raise StudyFormatError(f"a study needs at least 2 sessions, got {len(paths)}")
     ids = _session_ids(paths)

@@ -140,7 +140,8 @@ def pin_numpy_simd() -> str | None:
         import warnings
 
         warnings.warn(f"numpy was imported before driftlib, so it runs its {numpy_simd()} code here, not its "
-                      "AVX2 code: sorts may order equal values otherwise than on other machines (import driftlib "
+                      "AVX2 code: its float64 log and exp may differ in the last bit, and its sorts in the order of "
+                      "equal values, from other machines (import driftlib "
                       f"first, or set NPY_DISABLE_CPU_FEATURES=\"{NUMPY_AVX512_TARGETS}\")", stacklevel=3)
     return NUMPY_AVX512_TARGETS
 

@@ -62,3 +62,18 @@ def test_importing_driftlib_keeps_numpy_on_its_avx2_code_and_respects_the_users_
     native = _numpy_probe(DRIFTLIB_NATIVE_KERNELS="1")
     assert native[0] == "-"
     assert native[1] in (("X86_V4", "AVX512_ICL", "AVX512_SPR") if "avx512f" in _cpu_flags() else ("X86_V3",))
+
+
+LATE_PROBE = ("import warnings\n"
+              "with warnings.catch_warnings(record=True) as caught:\n"
+              "    warnings.simplefilter('always')\n"
+              "    import numpy, driftlib\n"
+              "print('|'.join(str(w.message) for w in caught))")
+
+
+@pytest.mark.skipif("avx512f" not in _cpu_flags(), reason="numpy runs AVX-512 code only on CPUs that have it")
+def test_numpy_imported_before_driftlib_is_told_what_its_code_path_changes():
+    said = [m for m in python_output(LATE_PROBE, ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES")).split("|")
+            if m.startswith("numpy was imported before driftlib, so it runs")]
+    assert len(said) == 1
+    assert "log and exp" in said[0] and "sorts" in said[0] and NUMPY_AVX512_TARGETS in said[0]

@@ -291,7 +291,7 @@ def _live(args) -> int:
 
 
 def _sweep(args) -> int:
-    from .sweep import SweepConfig, default_trainings, run_sweep
+    from .sweep import SweepConfig, default_trainings, run_sweep, write_summary
 
     try:
         seeds = tuple(NON_NEGATIVE_INT(s) for s in args.seeds.split(",") if s.strip())
@@ -300,6 +300,10 @@ def _sweep(args) -> int:
                              workers=args.workers, cluster=args.cluster)
     except (ValueError, argparse.ArgumentTypeError) as err:
         print(f"sweep: {err}", file=sys.stderr)
+        return 2
+    if args.tables is not None and args.reference not in config.methods:
+        print(f"sweep: --reference {args.reference} is not among the methods run ({', '.join(config.methods)})",
+              file=sys.stderr)
         return 2
     out = Path(args.out)
     if out.exists() and not args.overwrite:
@@ -312,6 +316,12 @@ def _sweep(args) -> int:
     print("mean final RMSE over tasks, seeds and trials (random_init: the untrained network, FWT's reference)")
     print(final.round(3).to_string())
     print(f"{len(table)} rows in {out}")
+    if args.tables is not None:
+        pooled = write_summary(table, args.tables, args.reference)
+        print(f"{args.reference} against every other method over the drifted sessions, the studies pooled:")
+        print(pooled[["study", "method", "sessions", "reference_better", "mean_difference", "p_value"]]
+              .round(4).to_string(index=False))
+        print(f"sweep_comparison and sweep_paired (csv, md, tex) in {args.tables}")
     return 0
 
 
@@ -403,6 +413,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--smoke", action="store_true", help="tiny epochs, for tests")
     sw.add_argument("--out", type=Path, required=True, help="CSV of the tidy results table")
     sw.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    sw.add_argument("--tables", type=Path, default=None, metavar="DIR",
+                    help="also write the comparison per study and the paired tests against --reference (per "
+                         "study and with the studies' sessions pooled) as tables in DIR")
+    sw.add_argument("--reference", default="driftlib",
+                    help="the method the paired tests of --tables compare every other with (default driftlib)")
     sw.set_defaults(func=_sweep)
 
     fit = sub.add_parser("fit", help="train a method over a study's sessions and save the final model")

@@ -81,16 +81,36 @@ def _compare(sessions: pd.DataFrame, trials: pd.DataFrame, reference: str, metho
             "trials_reference_better": int(np.sum(both[reference] < both[method])), "trials": len(both)}
 
 
-def paired_table(results_by_study: dict[str, pd.DataFrame], reference: str = "driftlib") -> pd.DataFrame:
+def paired_table(results_by_study: dict[str, pd.DataFrame], reference: str = "driftlib",
+                 pool: str | None = None) -> pd.DataFrame:
     """Every method against ``reference`` on every study that ran both (columns: see the module docstring).
 
     ``results_by_study``: study name -> the tidy results of its grid (as
     :func:`driftlib.comparison.run_comparison` returns them). A study
     without ``reference`` is left out.
+
+    ``pool``: test the drifted sessions of all the studies as one set, one
+    row per method with ``study`` = ``pool``. Sessions of different studies
+    are other restarts (e.g. fresh twin seeds), and pooling them gives the
+    test more sessions than one study's eight; a trial is then one study's
+    trial.
+
+    >>> rows = [(m, tr, j, "rmse", (1.0 if m == "a" else 2.0) + j) for m in ("a", "b") for tr in (0, 1)
+    ...         for j in range(3)]
+    >>> res = pd.DataFrame(rows, columns=["method", "trial", "task", "metric", "value"])
+    >>> row = paired_table({"s1": res, "s2": res}, reference="a", pool="both").iloc[0]
+    >>> row.study, int(row.sessions), int(row.reference_better), int(row.trials)
+    ('both', 4, 4, 4)
     """
+    if pool is None:
+        groups = [(study, session_rmse(results), _drifted_final_rmse(results, "trial"))
+                  for study, results in results_by_study.items()]
+    else:
+        groups = [(pool, pd.concat({s: session_rmse(r) for s, r in results_by_study.items()}, names=["study"]),
+                   pd.concat({s: _drifted_final_rmse(r, "trial") for s, r in results_by_study.items()},
+                             names=["study"]))]
     rows = []
-    for study, results in results_by_study.items():
-        sessions, trials = session_rmse(results), _drifted_final_rmse(results, "trial")
+    for study, sessions, trials in groups:
         if reference not in sessions:
             continue
         part = [_compare(sessions, trials, reference, m) for m in registry_order(sessions.columns) if m != reference]

@@ -4,7 +4,11 @@
 runs every method (``--methods``) for ``--trials`` trials of every
 combination and writes one table with the columns ``study, training,
 seed, method, trial, task, metric, value`` (the metrics of
-:mod:`driftlib.benchmark`). The trials run on the local process pool, or on
+:mod:`driftlib.benchmark`). With ``--tables DIR`` it also writes the
+comparison of :mod:`driftlib.comparison` and the paired tests of
+:mod:`driftlib.significance` against ``--reference``, per study and with
+the sessions of all studies pooled (:func:`write_summary`): e.g. ten fresh
+twin seeds, 80 drifted sessions, in one test. The trials run on the local process pool, or on
 an existing Dask distributed cluster with ``--cluster tcp://HOST:8786``
 (:func:`driftlib.benchmark.execute_trials`); a trial's numbers depend only
 on its seed and number, so the table is the same wherever it ran
@@ -25,12 +29,15 @@ from pathlib import Path
 import pandas as pd
 
 from .benchmark import GridProgress, available_cores, run_split_trials, stderr_line, trial_chunks
+from .comparison import comparison_table, format_comparison
 from .hysteresis import ensure_base
 from .methods import get_method, resolve
+from .significance import format_paired, paired_table
 from .strategies import Task, TrainingConfig
 from .study import load_study
+from .tables import write_table
 
-__all__ = ["SweepConfig", "parse_setting", "default_trainings", "run_sweep"]
+__all__ = ["SweepConfig", "parse_setting", "default_trainings", "run_sweep", "grids", "write_summary"]
 
 COLUMNS = ["study", "training", "seed", "method", "trial", "task", "metric", "value"]
 
@@ -125,3 +132,49 @@ def default_trainings(settings, smoke: bool = False) -> dict:
     base = TrainingConfig().smoke() if smoke else TrainingConfig()
     named = dict(parse_setting(s) for s in settings) if settings else {"paper": {}}
     return {name: replace(base, **overrides) for name, overrides in named.items()}
+
+
+def grids(table: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """A sweep's table as one results table per grid (a study, training setting and seed), in a grid's columns.
+
+    Keyed by the study's name, with ``" / <training>"`` and ``" / seed <N>"``
+    where the sweep ran more than one of them.
+
+    >>> t = pd.DataFrame([("s1", "paper", 0, "cl", 0, 0, "rmse", 1.0), ("s2", "paper", 0, "cl", 0, 0, "rmse", 2.0)],
+    ...                  columns=COLUMNS)
+    >>> {k: v.value.tolist() for k, v in grids(t).items()}
+    {'s1': [1.0], 's2': [2.0]}
+    """
+    several_trainings, several_seeds = table.training.nunique() > 1, table.seed.nunique() > 1
+    out = {}
+    for (study, training, seed), part in table.groupby(["study", "training", "seed"], sort=False):
+        key = study + (f" / {training}" if several_trainings else "") + (f" / seed {seed}" if several_seeds else "")
+        out[key] = part.drop(columns=["study", "training", "seed"]).reset_index(drop=True)
+    return out
+
+
+def write_summary(table: pd.DataFrame, tables_dir: str | Path, reference: str = "driftlib") -> pd.DataFrame | None:
+    """Write ``sweep_comparison`` and, where ``reference`` ran, ``sweep_paired`` (csv, md, tex) to ``tables_dir``.
+
+    ``sweep_comparison``: :func:`~driftlib.comparison.format_comparison` of
+    every grid (:func:`grids`). ``sweep_paired``: every method against
+    ``reference`` over the drifted sessions (:func:`~driftlib.significance.paired_table`),
+    per grid, then with the studies' sessions pooled, one pool per training
+    setting and seed (the same restarts under two settings are not two
+    sessions). Returns the pooled rows (None without ``reference``).
+    """
+    by_grid = grids(table)
+    write_table(format_comparison(comparison_table(by_grid)), tables_dir, "sweep_comparison")
+    if reference not in set(table.method):
+        return None
+    several_trainings, several_seeds = table.training.nunique() > 1, table.seed.nunique() > 1
+    pooled = []
+    for (training, seed), part in table.groupby(["training", "seed"], sort=False):
+        name = (f"all {part.study.nunique()} studies" + (f" / {training}" if several_trainings else "")
+                + (f" / seed {seed}" if several_seeds else ""))
+        studies = {s: g.drop(columns=["study", "training", "seed"]) for s, g in part.groupby("study", sort=False)}
+        pooled.append(paired_table(studies, reference, pool=name))
+    pooled = pd.concat(pooled, ignore_index=True)
+    write_table(format_paired(pd.concat([paired_table(by_grid, reference), pooled], ignore_index=True)),
+                tables_dir, "sweep_paired")
+    return pooled

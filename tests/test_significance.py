@@ -69,3 +69,21 @@ def test_the_same_numbers_are_no_difference_and_bh_adjusts_within_a_study():
     shown = format_paired(table)
     assert list(table.method) == list(shown.method) == ["tl", "cl", "rezero"]  # the registry's order
     assert shown.loc[shown.method == "tl", "reference errs less"].item() == "8/8"
+
+
+def test_pooled_studies_are_one_set_of_sessions_and_a_study_without_the_reference_adds_none():
+    rng = np.random.default_rng(11)
+    parts, diffs = {}, []
+    for name, tasks in (("seed_a", 5), ("seed_b", 4)):  # 4 + 3 drifted sessions
+        ref = rng.uniform(1, 3, (2, tasks))
+        other = ref + rng.normal(0.3, 0.5, (2, tasks))
+        parts[name] = _results({"driftlib": ref, "tl": other})
+        diffs.append(other[:, 1:].mean(axis=0) - ref[:, 1:].mean(axis=0))
+    parts["no_reference"] = _results({"tl": rng.uniform(1, 3, (2, 6))})
+    row = paired_table(parts, reference="driftlib", pool="pooled").iloc[0]
+    d = np.concatenate(diffs)
+    assert (row.study, row.method, row.sessions, row.trials) == ("pooled", "tl", 7, 4)
+    assert row.reference_better == np.sum(d > 0) and row.mean_difference == pytest.approx(d.mean())
+    assert row.p_value == pytest.approx(_exact_signed_rank_p(d))
+    per_study = paired_table(parts, reference="driftlib")
+    assert list(per_study.study) == ["seed_a", "seed_b"] and list(per_study.sessions) == [4, 3]

@@ -79,3 +79,29 @@ def test_sweep_command_writes_one_table(small_study, tmp_path):
     bad = subprocess.run([sys.executable, "-m", "driftlib", "sweep", "--data", str(small_study), "--set", "a:x=1",
                           "--out", str(tmp_path / "x.csv")], cwd=ROOT, capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "expected key=value" in bad.stderr
+
+
+def test_sweep_tables_pool_the_studies_sessions_in_the_paired_tests(small_study, tmp_path):
+    from driftlib.twin import SCENARIOS, simulate_study
+
+    other = tmp_path / "small_8"
+    simulate_study(SCENARIOS["small"], seed=8, out=other)
+    out, tables = tmp_path / "sweep.csv", tmp_path / "tables"
+    args = [sys.executable, "-m", "driftlib", "sweep", "--data", str(small_study), str(other), "--methods",
+            "tl,rezero", "--smoke", "--trials", "2", "--out", str(out)]
+    result = subprocess.run(args + ["--tables", str(tables), "--reference", "tl"], cwd=ROOT, capture_output=True,
+                            text=True)
+    assert result.returncode == 0, result.stderr
+    paired = pd.read_csv(tables / "sweep_paired.csv")
+    drifted = {s: len(load_study(p).meta.experiments) - 1 for s, p in ((small_study.name, small_study),
+                                                                      ("small_8", other))}
+    pooled = paired[paired.study == "all 2 studies"]
+    assert list(pooled.method) == ["rezero"] and pooled["reference errs less"].iloc[0].endswith(
+        f"/{sum(drifted.values())}")
+    per_study = paired[paired.study != "all 2 studies"].set_index("study")["reference errs less"]
+    assert {s: int(v.split("/")[1]) for s, v in per_study.items()} == drifted
+    assert (tables / "sweep_comparison.md").read_text().count("\n") == 2 + 2 * 2  # header, 2 studies x 2 methods
+    assert "the studies pooled" in result.stdout
+    missing = subprocess.run(args + ["--overwrite", "--tables", str(tables), "--reference", "cl"], cwd=ROOT,
+                             capture_output=True, text=True)
+    assert missing.returncode == 2 and missing.stderr.count("\n") == 1 and "--reference cl is not among" in missing.stderr

@@ -8,8 +8,8 @@ seed, method, trial, task, metric, value`` (the metrics of
 comparison of :mod:`driftlib.comparison` and the paired tests of
 :mod:`driftlib.significance` against ``--reference``, per study and with
 the sessions of all studies pooled (:func:`write_summary`): e.g. ten fresh
-twin seeds, 80 drifted sessions, in one test. The trials run on the local process pool, or on
-an existing Dask distributed cluster with ``--cluster tcp://HOST:8786``
+twin seeds, 80 drifted sessions, in one test. The trials run on the local
+process pool, or on an existing Dask distributed cluster with ``--cluster tcp://HOST:8786``
 (:func:`driftlib.benchmark.execute_trials`); a trial's numbers depend only
 on its seed and number, so the table is the same wherever it ran
 (``tests/test_sweep.py`` checks it on a ``LocalCluster``).
@@ -145,12 +145,16 @@ def grids(table: pd.DataFrame) -> dict[str, pd.DataFrame]:
     >>> {k: v.value.tolist() for k, v in grids(t).items()}
     {'s1': [1.0], 's2': [2.0]}
     """
+    suffix = _suffixes(table)
+    return {study + suffix(training, seed): part.drop(columns=["study", "training", "seed"]).reset_index(drop=True)
+            for (study, training, seed), part in table.groupby(["study", "training", "seed"], sort=False)}
+
+
+def _suffixes(table: pd.DataFrame):
+    """(training, seed) -> the part of a grid's name that tells it from the sweep's other settings and seeds."""
     several_trainings, several_seeds = table.training.nunique() > 1, table.seed.nunique() > 1
-    out = {}
-    for (study, training, seed), part in table.groupby(["study", "training", "seed"], sort=False):
-        key = study + (f" / {training}" if several_trainings else "") + (f" / seed {seed}" if several_seeds else "")
-        out[key] = part.drop(columns=["study", "training", "seed"]).reset_index(drop=True)
-    return out
+    return lambda training, seed: ((f" / {training}" if several_trainings else "")
+                                   + (f" / seed {seed}" if several_seeds else ""))
 
 
 def write_summary(table: pd.DataFrame, tables_dir: str | Path, reference: str = "driftlib") -> pd.DataFrame | None:
@@ -167,11 +171,10 @@ def write_summary(table: pd.DataFrame, tables_dir: str | Path, reference: str = 
     write_table(format_comparison(comparison_table(by_grid)), tables_dir, "sweep_comparison")
     if reference not in set(table.method):
         return None
-    several_trainings, several_seeds = table.training.nunique() > 1, table.seed.nunique() > 1
+    suffix = _suffixes(table)
     pooled = []
     for (training, seed), part in table.groupby(["training", "seed"], sort=False):
-        name = (f"all {part.study.nunique()} studies" + (f" / {training}" if several_trainings else "")
-                + (f" / seed {seed}" if several_seeds else ""))
+        name = f"all {part.study.nunique()} studies" + suffix(training, seed)
         studies = {s: g.drop(columns=["study", "training", "seed"]) for s, g in part.groupby("study", sort=False)}
         pooled.append(paired_table(studies, reference, pool=name))
     pooled = pd.concat(pooled, ignore_index=True)

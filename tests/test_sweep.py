@@ -105,3 +105,19 @@ def test_sweep_tables_pool_the_studies_sessions_in_the_paired_tests(small_study,
     missing = subprocess.run(args + ["--overwrite", "--tables", str(tables), "--reference", "cl"], cwd=ROOT,
                              capture_output=True, text=True)
     assert missing.returncode == 2 and missing.stderr.count("\n") == 1 and "--reference cl is not among" in missing.stderr
+
+
+def test_write_summary_pools_the_studies_once_per_setting(tmp_path):
+    from driftlib.sweep import COLUMNS, grids, write_summary
+
+    rows = [(study, training, 0, method, trial, task, "rmse", (1.0 if method == "driftlib" else 2.0) + task + k)
+            for k, study in enumerate(("s1", "s2")) for training in ("a", "b") for method in ("driftlib", "cl")
+            for trial in (0, 1) for task in range(4)]
+    table = pd.DataFrame(rows, columns=COLUMNS)
+    assert list(grids(table)) == ["s1 / a", "s1 / b", "s2 / a", "s2 / b"]
+    pooled = write_summary(table, tmp_path)
+    # The same restarts under two settings are not two sessions: one pool per setting, 2 studies x 3 sessions.
+    assert list(pooled.study) == ["all 2 studies / a", "all 2 studies / b"] and list(pooled.sessions) == [6, 6]
+    assert list(pd.read_csv(tmp_path / "sweep_paired.csv").study) == [*grids(table), *pooled.study]
+    assert write_summary(table[table.method == "cl"], tmp_path / "no_reference") is None
+    assert (tmp_path / "no_reference" / "sweep_comparison.md").is_file()

@@ -102,7 +102,7 @@ def paired_table(results_by_study: dict[str, pd.DataFrame], reference: str = "dr
     >>> row.study, int(row.sessions), int(row.reference_better), int(row.trials)
     ('both', 4, 4, 4)
     """
-    if pool is None:
+    if pool is None or not results_by_study:
         groups = [(study, session_rmse(results), _drifted_final_rmse(results, "trial"))
                   for study, results in results_by_study.items()]
     else:

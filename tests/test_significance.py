@@ -87,3 +87,4 @@ def test_pooled_studies_are_one_set_of_sessions_and_a_study_without_the_referenc
     assert row.p_value == pytest.approx(_exact_signed_rank_p(d))
     per_study = paired_table(parts, reference="driftlib")
     assert list(per_study.study) == ["seed_a", "seed_b"] and list(per_study.sessions) == [4, 3]
+    assert paired_table({}, pool="none").empty  # nothing to pool is no row, not an error

@@ -400,8 +400,8 @@ def split_methods(methods, parts: int) -> list[tuple]:
     cost next to nothing and are dealt out last; the others alternate
     between the jobs.
     Methods that share their training (:meth:`~driftlib.methods.base.Method.shared_work`,
-    e.g. ``driftlib`` and its routing ablation) stay in one job, so it is
-    done once.
+    e.g. ``driftlib`` and the ablations whose experts train the same layers)
+    stay in one job, so what they have in common is trained once.
 
     >>> from driftlib.methods import get_method
     >>> names = ("baseline", "tl", "cl", "driftlib", "driftlib_no_routing", "rezero")

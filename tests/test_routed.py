@@ -246,3 +246,25 @@ def test_a_variant_trains_only_the_models_of_task_0_it_uses(small_study, name, t
     assert res.train_seconds[0] == pytest.approx(sum(shared.seconds[k] for k in trains))
     assert res.losses[:sum(len(shared.losses[k]) for k in trains)] == [
         row for k in sorted(trains) for row in shared.losses[k]]
+
+
+def test_variants_that_meet_on_an_expert_train_it_once_and_give_the_numbers_they_give_alone(small_study):
+    """The experts of a trial are shared by lineage (RoutedExperts._shared_expert): the same bits as
+    each variant trained alone, fewer trainings, and a shared expert's seconds counted for each."""
+    configure_torch()
+    tasks = Task.from_study(load_study(small_study))
+    names = ("driftlib", "driftlib_no_experts", "driftlib_no_naive_base", "driftlib_no_warm_start")
+    together = SharedModels(tasks, TINY, TrialSeeds(3))
+    res = {name: get_method(name).run(tasks, TINY, together, lambda m: None) for name in names}
+    for name in names:
+        alone = get_method(name).run(tasks, TINY, SharedModels(tasks, TINY, TrialSeeds(3)), lambda m: None)
+        np.testing.assert_array_equal(res[name].rmse_matrix, alone.rmse_matrix)
+        for a, b in zip(res[name].predictions, alone.predictions):
+            np.testing.assert_array_equal(a, b)
+        assert res[name].losses == alone.losses and res[name].routes == alone.routes
+        assert all(sec > 0 for sec in res[name].train_seconds[1:])
+    trained = [key for key in together._models if isinstance(key, tuple) and key[0] == "expert"]
+    # every variant's first expert is trained from the naive or the base model: two trainings, not four
+    assert sorted(key[3] for key in trained if key[4:] == (1,)) == ["base", "naive"]
+    assert len(trained) < len(names) * (len(tasks) - 1)
+    assert res["driftlib_no_experts"].train_seconds[1] >= together._models[("expert", TINY, "all", "naive", 1)][2]

@@ -106,11 +106,33 @@ class RoutedExperts(Method):
                   on_epoch=epoch_logger(losses, t, "expert"))
         return net
 
+    def _shared_expert(self, lineage, start, task, config, shared, t):
+        """``(expert, its training log, its training seconds)``, trained once per trial for ``lineage``.
+
+        An expert is fixed by what it was copied from and what it trained
+        on: ``lineage`` is the model of task 0 it descends from (``"naive"``
+        or ``"base"``), then the task of each training on the way, and what
+        the trainings train (``layers``). The variants meet on such paths:
+        every one that starts from the naive model trains the same first
+        expert, and ``driftlib`` and its one-model ablation go on together
+        while each session's nearest known one is the one just before it.
+        Training has no randomness (the minibatches are consecutive, in
+        order), so a copy from the memo is the expert the variant would
+        have trained itself, to the bit.
+        """
+        def train():
+            rows, begin = [], time.perf_counter()
+            net = self._train_expert(start, task, config, rows, t)
+            return net, rows, time.perf_counter() - begin
+
+        return shared.memo(("expert", config, self.layers) + lineage, train)
+
     def _train_experts(self, tasks, config, shared):
         """Every session's expert and signature, with the training log and seconds per task.
 
         Without per-session experts, "expert" ``t`` is the one model as it
-        stands after task ``t``.
+        stands after task ``t``. A task's seconds are the expert's training
+        time, whichever variant of the trial trained it first, plus its routing.
         """
         # The paper's base model is trained only where it is used: as the base
         # session's expert, or as every new expert's start without the warm start.
@@ -121,6 +143,7 @@ class RoutedExperts(Method):
         base = models.get("base")
         losses = [row for name in starts for row in shared.losses[name]]
         experts = {0: models["naive" if self.naive_base else "base"]}
+        lineages = {0: ("naive" if self.naive_base else "base",)}
         sig_config = self._signatures_at(config.sample_rate_hz)
         signatures = {0: signature(tasks[0].train_voltage_v, sig_config)}
         seconds = [sum(shared.seconds[name] for name in starts)]
@@ -129,14 +152,19 @@ class RoutedExperts(Method):
         for t in range(1, len(tasks)):
             start = time.perf_counter()
             if not self.experts:
-                origin = experts[t - 1]
+                k = t - 1
             elif self.warm_start:
-                origin = experts[route(signature(tasks[t].train_voltage_v, sig_config), signatures, sig_config)]
+                k = route(signature(tasks[t].train_voltage_v, sig_config), signatures, sig_config)
             else:
-                origin = base
-            experts[t] = self._train_expert(origin, tasks[t], config, losses, t)
+                k = None  # the paper's base model
+            origin, lineage = (base, ("base",)) if k is None else (experts[k], lineages[k])
+            lineages[t] = lineage + (t,)
+            routed = time.perf_counter()
+            experts[t], rows, train_seconds = self._shared_expert(lineages[t], origin, tasks[t], config, shared, t)
+            after = time.perf_counter()
+            losses.extend(rows)
             signatures[t] = signature(tasks[t].train_voltage_v, sig_config)
-            seconds.append(time.perf_counter() - start)
+            seconds.append((routed - start) + train_seconds + (time.perf_counter() - after))
         return experts, signatures, losses, seconds
 
     def _reader(self, signatures, t: int, voltage_v, sig_config: SignatureConfig) -> int:
@@ -157,13 +185,16 @@ class RoutedExperts(Method):
         return predict(experts[k], voltage_v)
 
     def shared_work(self):
-        # The ablation that only reads the experts differently trains the same ones: train them once.
-        return ("routed_experts", self.experts, self.naive_base, self.warm_start, self.layers,
-                self.label_free, self.signature_config)
+        # The variants whose experts train the same layers meet on shared experts
+        # (_shared_expert): a grid runs them in one job, so each is trained once.
+        return ("routed_experts", self.layers, self.label_free)
 
     def run(self, tasks, config, shared, progress):
+        # The ablation that only reads the experts differently has the same ones: made once.
+        key = ("routed_experts", config, self.experts, self.naive_base, self.warm_start, self.layers,
+               self.label_free, self.signature_config)
         experts, signatures, losses, seconds = shared.memo(
-            self.shared_work(), lambda: self._train_experts(tasks, config, shared))
+            key, lambda: self._train_experts(tasks, config, shared))
         n = len(tasks)
         matrix = np.zeros((n, n))
         routes = []

@@ -395,28 +395,31 @@ def _method_seconds(part: dict) -> dict:
 def split_methods(methods, parts: int) -> list[tuple]:
     """``methods`` over at most ``parts`` jobs, in their order within each, about equal in training time.
 
-    Methods that use no label of a new session (``labelled_samples_per_session``
-    0 with the paper's settings: the baseline and the label-free corrections)
-    cost next to nothing and are dealt out last; the others alternate
-    between the jobs.
     Methods that share their training (:meth:`~driftlib.methods.base.Method.shared_work`,
     e.g. ``driftlib`` and the ablations whose experts train the same layers)
-    stay in one job, so what they have in common is trained once.
+    stay in one job, so what they have in common is trained once. The
+    groups are dealt out longest first, each to the job with the least
+    work so far, by their methods' ``seconds_per_task_hint``; ties go to
+    the earlier job. Only the time depends on the split, not a number
+    (``tests/test_strategies.py``).
 
     >>> from driftlib.methods import get_method
     >>> names = ("baseline", "tl", "cl", "driftlib", "driftlib_no_routing", "rezero")
     >>> [[m.name for m in job] for job in split_methods([get_method(n) for n in names], 2)]
-    [['tl', 'driftlib', 'driftlib_no_routing', 'rezero'], ['baseline', 'cl']]
+    [['driftlib', 'driftlib_no_routing'], ['baseline', 'tl', 'cl', 'rezero']]
     """
     groups: dict = {}
     for m in methods:
         key = m.shared_work()
         groups.setdefault(m.name if key is None else key, []).append(m)
-    trains = lambda group: group[0].labelled_samples_per_session(TrainingConfig()) > 0
-    ordered = [g for g in groups.values() if trains(g)] + [g for g in groups.values() if not trains(g)]
+    cost = lambda group: sum(m.seconds_per_task_hint for m in group)
+    ordered = sorted(groups.values(), key=cost, reverse=True)  # stable: equal costs keep their order
     jobs = [[] for _ in range(min(parts, len(ordered)) or 1)]
-    for k, group in enumerate(ordered):
-        jobs[k % len(jobs)].extend(group)
+    load = [0.0] * len(jobs)
+    for group in ordered:
+        k = load.index(min(load))
+        jobs[k].extend(group)
+        load[k] += cost(group)
     order = {m.name: i for i, m in enumerate(methods)}
     return [tuple(sorted(job, key=lambda m: order[m.name])) for job in jobs if job]
 
@@ -436,10 +439,17 @@ def run_split_trials(trials: list[dict], chunks: list[tuple], methods, workers: 
 
     The first chunk of a trial also gives the untrained network's rows.
     Returns one :func:`run_trial` output per trial, in order; the split
-    changes no number.
+    changes no number. The jobs start longest first (by their methods'
+    ``seconds_per_task_hint``), so that a long one does not start last and
+    run alone while the other processes idle.
     """
     jobs = [{**trial, "methods": chunk, "random_init": k == 0} for trial in trials for k, chunk in enumerate(chunks)]
-    done = execute_trials(jobs, workers, cluster, tracker)
+    cost = lambda job: sum(m.seconds_per_task_hint for m in job["methods"])
+    order = sorted(range(len(jobs)), key=lambda i: -cost(jobs[i]))  # stable: a trial's jobs keep their order
+    finished = execute_trials([jobs[i] for i in order], workers, cluster, tracker)
+    done = [None] * len(jobs)
+    for i, part in zip(order, finished):
+        done[i] = part
     n = len(chunks)
     return [merge_trial_parts(done[i * n:(i + 1) * n], methods) for i in range(len(trials))]
 

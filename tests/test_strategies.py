@@ -231,6 +231,25 @@ def test_grid_results_do_not_depend_on_how_trials_are_split_into_jobs(tasks):
     assert (grids[1].results.method == "random_init").sum() == len(tasks)
 
 
+def test_a_grids_longest_jobs_start_first_and_its_trials_come_back_in_order(tasks, monkeypatch):
+    """Jobs start by their methods' seconds_per_task_hint, longest first; the results are merged per trial."""
+    from driftlib import benchmark
+
+    submitted = []
+    real = benchmark.execute_trials
+    monkeypatch.setattr(benchmark, "execute_trials", lambda jobs, *a: submitted.extend(
+        (job["trial"], tuple(m.name for m in job["methods"])) for job in jobs) or real(jobs, *a))
+    methods = ("tl", "rezero", "driftlib")
+    grid = run_grid(tasks, GridConfig(methods=methods, trials=2, workers=1, training=TINY, jobs_per_trial=2),
+                    progress=lambda m: None)
+    assert submitted == [(0, ("driftlib",)), (1, ("driftlib",)), (0, ("tl", "rezero")), (1, ("tl", "rezero"))]
+    one = run_grid(tasks, GridConfig(methods=methods, trials=2, workers=1, training=TINY, jobs_per_trial=1),
+                   progress=lambda m: None)
+    timed = [g.results.metric == "train_seconds" for g in (grid, one)]
+    pd.testing.assert_frame_equal(grid.results[~timed[0]], one.results[~timed[1]])
+    pd.testing.assert_frame_equal(grid.predictions, one.predictions)
+
+
 def test_grid_results_do_not_depend_on_workers(tasks):
     one = run_grid(tasks, GridConfig(trials=2, workers=1, training=TINY), progress=lambda m: None)
     two = run_grid(tasks, GridConfig(trials=2, workers=2, training=TINY))

@@ -38,6 +38,11 @@ class Method:
     label: str = ""
     color: str = "gray"
     source: str = ""
+    # About the seconds of one adaptive task at the paper's settings on this
+    # project's 2-core machines (bench --methods all, c2a2e92). It only deals a
+    # grid's methods out to its jobs (benchmark.split_methods), so a wrong
+    # hint costs time, never a number.
+    seconds_per_task_hint: float = 1.0
 
     def labelled_samples_per_session(self, config: TrainingConfig) -> int:
         """The most labelled samples of a new session (after the base) the method consumes."""
@@ -163,6 +168,8 @@ class InputCorrection(Method):
     on the recent window of the stream; every row of its RMSE matrix is the
     same.
     """
+
+    seconds_per_task_hint = 0.0  # correcting a recording (ot_map's transport map: 0.6)
 
     def labelled_samples_per_session(self, config):
         return 0

@@ -54,6 +54,7 @@ class EWC(ContinualMethod):
 
     name, label, color = "ewc", "EWC", "tab:gray"
     source = "Kirkpatrick et al. 2017; Schwarz et al. 2018 (online EWC)"
+    seconds_per_task_hint = 0.7
 
     def __post_init__(self):
         if not self.penalty_weight >= 0:

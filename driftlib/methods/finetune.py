@@ -24,6 +24,7 @@ class FineTune(ContinualMethod):
 
     name, label, color = "finetune", "Fine-tune", "tab:red"
     source = "De Lange et al. 2021 (naive fine-tuning, the lower bound)"
+    seconds_per_task_hint = 0.65
 
     def adapt(self, net, ctx):
         run_phase(net, ctx.batches(), epochs=ctx.config.adapt_epochs, train="all",

@@ -24,6 +24,7 @@ class Joint(ContinualMethod):
 
     name, label, color = "joint", "Joint (all data)", "tab:brown"
     source = "De Lange et al. 2021; Avalanche Cumulative (the upper bound)"
+    seconds_per_task_hint = 1.2
 
     def adapt(self, net, ctx):
         history = Batches.concat([ctx.batches(k) for k in range(ctx.t)])

@@ -33,6 +33,7 @@ class LinearRecalibration(Method):
 
     name, label, color = "linear_recal", "Linear recal. (1 cycle)", "tab:pink"
     source = "linear (gain/offset) recalibration, standard practice"
+    seconds_per_task_hint = 0.0
 
     def __post_init__(self):
         if not isinstance(self.calibration_samples, int) or self.calibration_samples < 2:

@@ -52,6 +52,7 @@ class Baseline(Method):
 
     name, label, color = "baseline", "Baseline", "tab:green"
     source = "Kushawaha et al. 2025, baseline model"
+    seconds_per_task_hint = 0.0
 
     def labelled_samples_per_session(self, config):
         return 0
@@ -76,6 +77,7 @@ class TransferLearning(ContinualMethod):
 
     name, label, color = "tl", "TL", "tab:orange"
     source = "Thuruthel et al. 2020, transfer learning"
+    seconds_per_task_hint = 0.1
 
     def adapt(self, net, ctx):
         run_phase(net, ctx.batches(), epochs=ctx.config.adapt_epochs, train="dynamic",
@@ -92,6 +94,7 @@ class ReplayRegularisation(ContinualMethod):
 
     name, label, color = "rr_no_adaptive", "RR - adaptive", "tab:purple"
     source = "Kushawaha et al. 2025, ablation (Fig. 9)"
+    seconds_per_task_hint = 1.2
     uses_gate = True
 
     def adapt(self, net, ctx):
@@ -111,6 +114,7 @@ class ContinualLearning(ContinualMethod):
 
     name, label, color = "cl", "CL (RR + adaptive)", "tab:blue"
     source = "Kushawaha et al. 2025, the proposed method"
+    seconds_per_task_hint = 0.2
     uses_gate = True
 
     def adapt(self, net, ctx):

@@ -93,6 +93,16 @@ class RoutedExperts(Method):
         if not 0 < self.rest_quantile < 1:
             raise ValueError(f"RoutedExperts.rest_quantile must be in ]0, 1[, got {self.rest_quantile!r}")
 
+    @property
+    def seconds_per_task_hint(self) -> float:
+        """Untied experts (descended from the naive model) train about three times slower than tied ones."""
+        if self.label_free:
+            return 0.0
+        if self.layers == "dynamic":
+            return 1.25
+        untied = self.naive_base and (self.warm_start or not self.experts)
+        return 2.1 if untied else 0.65
+
     def _signatures_at(self, sample_rate_hz: float) -> SignatureConfig:
         """The signature's settings, whose counts are set for 30 Hz, at ``sample_rate_hz``."""
         return self.signature_config.at_sample_rate(sample_rate_hz)

@@ -396,8 +396,11 @@ def split_methods(methods, parts: int) -> list[tuple]:
     """``methods`` over at most ``parts`` jobs, in their order within each, about equal in training time.
 
     Methods that share their training (:meth:`~driftlib.methods.base.Method.shared_work`,
-    e.g. ``driftlib`` and the ablations whose experts train the same layers)
-    stay in one job, so what they have in common is trained once. The
+    e.g. ``driftlib`` and its routing ablation) stay in one job, so it is
+    done once. On up to two jobs, so do methods that share part of it
+    (:meth:`~driftlib.methods.base.Method.related_work`: ``driftlib`` and
+    the ablations whose experts train the same layers): there the work
+    saved matters more than a long job. The
     groups are dealt out longest first, each to the job with the least
     work so far, by their methods' ``seconds_per_task_hint``; ties go to
     the earlier job. Only the time depends on the split, not a number
@@ -410,7 +413,7 @@ def split_methods(methods, parts: int) -> list[tuple]:
     """
     groups: dict = {}
     for m in methods:
-        key = m.shared_work()
+        key = (m.related_work() if parts <= 2 else None) or m.shared_work()
         groups.setdefault(m.name if key is None else key, []).append(m)
     cost = lambda group: sum(m.seconds_per_task_hint for m in group)
     ordered = sorted(groups.values(), key=cost, reverse=True)  # stable: equal costs keep their order

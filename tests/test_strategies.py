@@ -250,6 +250,15 @@ def test_a_grids_longest_jobs_start_first_and_its_trials_come_back_in_order(task
     pd.testing.assert_frame_equal(grid.predictions, one.predictions)
 
 
+def test_methods_that_share_some_experts_run_in_one_job_on_two_cores_and_apart_on_more():
+    from driftlib.benchmark import split_methods
+
+    methods = [get_method(n) for n in ("tl", "driftlib", "driftlib_no_routing", "driftlib_no_experts")]
+    names = lambda parts: [tuple(m.name for m in job) for job in split_methods(methods, parts)]
+    assert names(2) == [("driftlib", "driftlib_no_routing", "driftlib_no_experts"), ("tl",)]
+    assert names(4) == [("driftlib", "driftlib_no_routing"), ("driftlib_no_experts",), ("tl",)]
+
+
 def test_grid_results_do_not_depend_on_workers(tasks):
     one = run_grid(tasks, GridConfig(trials=2, workers=1, training=TINY), progress=lambda m: None)
     two = run_grid(tasks, GridConfig(trials=2, workers=2, training=TINY))

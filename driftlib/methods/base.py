@@ -55,6 +55,15 @@ class Method:
         """A key shared by the methods that train the same models (a grid runs them in one job); None."""
         return None
 
+    def related_work(self):
+        """A key shared by the methods that train some of the same models; None.
+
+        On up to two jobs per trial (a grid on two cores) they run in one job,
+        so what they share is trained once; with more jobs they are dealt
+        out apart, so that no job grows long.
+        """
+        return None
+
     def __repr__(self):
         return f"<method {self.name!r}: {self.label}>"
 

@@ -195,16 +195,17 @@ class RoutedExperts(Method):
         return predict(experts[k], voltage_v)
 
     def shared_work(self):
-        # The variants whose experts train the same layers meet on shared experts
-        # (_shared_expert): a grid runs them in one job, so each is trained once.
+        # The ablation that only reads the experts differently trains the same ones: train them once.
+        return ("routed_experts", self.experts, self.naive_base, self.warm_start, self.layers,
+                self.label_free, self.signature_config)
+
+    def related_work(self):
+        # The variants whose experts train the same layers meet on some experts (_shared_expert).
         return ("routed_experts", self.layers, self.label_free)
 
     def run(self, tasks, config, shared, progress):
-        # The ablation that only reads the experts differently has the same ones: made once.
-        key = ("routed_experts", config, self.experts, self.naive_base, self.warm_start, self.layers,
-               self.label_free, self.signature_config)
         experts, signatures, losses, seconds = shared.memo(
-            key, lambda: self._train_experts(tasks, config, shared))
+            (self.shared_work(), config), lambda: self._train_experts(tasks, config, shared))
         n = len(tasks)
         matrix = np.zeros((n, n))
         routes = []

@@ -392,6 +392,11 @@ def _method_seconds(part: dict) -> dict:
     return seconds
 
 
+def _hinted_seconds(methods) -> float:
+    """What ``methods`` should cost per task, by their ``seconds_per_task_hint``: only to balance jobs."""
+    return sum(m.seconds_per_task_hint for m in methods)
+
+
 def split_methods(methods, parts: int) -> list[tuple]:
     """``methods`` over at most ``parts`` jobs, in their order within each, about equal in training time.
 
@@ -415,14 +420,13 @@ def split_methods(methods, parts: int) -> list[tuple]:
     for m in methods:
         key = (m.related_work() if parts <= 2 else None) or m.shared_work()
         groups.setdefault(m.name if key is None else key, []).append(m)
-    cost = lambda group: sum(m.seconds_per_task_hint for m in group)
-    ordered = sorted(groups.values(), key=cost, reverse=True)  # stable: equal costs keep their order
+    ordered = sorted(groups.values(), key=_hinted_seconds, reverse=True)  # stable: equal costs keep their order
     jobs = [[] for _ in range(min(parts, len(ordered)) or 1)]
     load = [0.0] * len(jobs)
     for group in ordered:
         k = load.index(min(load))
         jobs[k].extend(group)
-        load[k] += cost(group)
+        load[k] += _hinted_seconds(group)
     order = {m.name: i for i, m in enumerate(methods)}
     return [tuple(sorted(job, key=lambda m: order[m.name])) for job in jobs if job]
 
@@ -447,8 +451,7 @@ def run_split_trials(trials: list[dict], chunks: list[tuple], methods, workers: 
     run alone while the other processes idle.
     """
     jobs = [{**trial, "methods": chunk, "random_init": k == 0} for trial in trials for k, chunk in enumerate(chunks)]
-    cost = lambda job: sum(m.seconds_per_task_hint for m in job["methods"])
-    order = sorted(range(len(jobs)), key=lambda i: -cost(jobs[i]))  # stable: a trial's jobs keep their order
+    order = sorted(range(len(jobs)), key=lambda i: -_hinted_seconds(jobs[i]["methods"]))  # stable: a trial's jobs keep their order
     finished = execute_trials([jobs[i] for i in order], workers, cluster, tracker)
     done = [None] * len(jobs)
     for i, part in zip(order, finished):

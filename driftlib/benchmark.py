@@ -281,7 +281,7 @@ class GridProgress:
 
 def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, seed: int,
               progress=print, models_dir=None, study_meta=None, events=None, progress_key=None,
-              random_init: bool = True) -> dict:
+              random_init: bool = True, store=None, store_key=None) -> dict:
     """One trial of every method (names or objects); the shared models are trained once.
 
     ``random_init``: include the rows of the untrained network's RMSE (a
@@ -291,7 +291,10 @@ def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, se
     model is saved to ``models_dir/<method>`` (:mod:`driftlib.saved_model`),
     for the methods that end with one network. ``events``: a queue that gets
     ``(progress_key, method, seconds)`` after each method (a grid's progress;
-    the key is the trial number unless given).
+    the key is the trial number unless given). ``store`` and ``store_key``:
+    what the grid's jobs share, and this trial's key in it (see
+    :class:`~driftlib.strategies.SharedModels`; :func:`execute_trials` gives
+    the store, :func:`run_split_trials` the key).
     """
     configure_torch()
     seeds = TrialSeeds(seed, trial)
@@ -299,7 +302,7 @@ def run_trial(tasks: list[Task], methods, config: TrainingConfig, trial: int, se
     random_rmse = random_init_rmse(tasks, seeds)
     if random_init:
         out["results"] += [("random_init", trial, j, "rmse", v) for j, v in enumerate(random_rmse)]
-    shared = SharedModels(tasks, config, seeds)
+    shared = SharedModels(tasks, config, seeds, store=store, store_key=store_key)
     for method in methods:
         m = get_method(method) if isinstance(method, str) else method
         start = time.perf_counter()
@@ -337,7 +340,11 @@ def execute_trials(jobs: list[dict], workers: int | None = None, cluster: str | 
     address of a running Dask distributed scheduler (``tcp://host:8786``) -
     on that cluster's workers, which must have driftlib installed. Every
     trial is seeded by its seed and number alone, so where it ran does not
-    change its numbers. ``tracker`` hears of each method run as it ends
+    change its numbers. The jobs share a store (a dict here, a
+    ``multiprocessing.Manager`` dict across the local pool; none on a
+    cluster), so a trial's base and naive models are trained once however
+    many jobs it is split into, and work no seed enters once per grid
+    (:class:`~driftlib.strategies.SharedModels`). ``tracker`` hears of each method run as it ends
     (on a cluster: of a trial's runs as the trial ends). ``workers`` None:
     :func:`available_cores`.
     """
@@ -360,8 +367,8 @@ def execute_trials(jobs: list[dict], workers: int | None = None, cluster: str | 
     if workers > 1 and len(jobs) > 1:
         with multiprocessing.Manager() as manager, \
                 ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-            events = manager.Queue()
-            futures = [pool.submit(_run_trial_quietly, {**job, "events": events}) for job in jobs]
+            events, store = manager.Queue(), manager.dict()
+            futures = [pool.submit(_run_trial_quietly, {**job, "events": events, "store": store}) for job in jobs]
             pending = set(futures)
             while pending:
                 _, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
@@ -373,7 +380,8 @@ def execute_trials(jobs: list[dict], workers: int | None = None, cluster: str | 
                     if tracker is not None:
                         tracker.put(event)
             return [f.result() for f in futures]
-    return [run_trial(**job, progress=lambda message: None, events=tracker) for job in jobs]
+    store = {}
+    return [run_trial(**job, progress=lambda message: None, events=tracker, store=store) for job in jobs]
 
 
 def cluster_threads(cluster: str) -> int:
@@ -446,11 +454,13 @@ def run_split_trials(trials: list[dict], chunks: list[tuple], methods, workers: 
 
     The first chunk of a trial also gives the untrained network's rows.
     Returns one :func:`run_trial` output per trial, in order; the split
-    changes no number. The jobs start longest first (by their methods'
+    changes no number. A trial's jobs share its base and naive models (its
+    ``store_key``; see :func:`execute_trials`). The jobs start longest first (by their methods'
     ``seconds_per_task_hint``), so that a long one does not start last and
     run alone while the other processes idle.
     """
-    jobs = [{**trial, "methods": chunk, "random_init": k == 0} for trial in trials for k, chunk in enumerate(chunks)]
+    jobs = [{**trial, "methods": chunk, "random_init": k == 0, "store_key": i}
+            for i, trial in enumerate(trials) for k, chunk in enumerate(chunks)]
     order = sorted(range(len(jobs)), key=lambda i: -_hinted_seconds(jobs[i]["methods"]))  # stable: a trial's jobs keep their order
     finished = execute_trials([jobs[i] for i in order], workers, cluster, tracker)
     done = [None] * len(jobs)

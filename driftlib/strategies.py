@@ -30,7 +30,9 @@ True
 """
 from __future__ import annotations
 
+import hashlib
 import math
+import pickle
 import time
 import zlib
 from dataclasses import dataclass, field, fields, replace
@@ -43,7 +45,7 @@ from .training import Batches, LossWeights, run_phase
 
 __all__ = ["TrainingConfig", "PAPER_SAMPLE_RATE_HZ", "rescale_sample_counts", "run_config", "Task", "MethodResult",
            "TrialSeeds", "SharedModels", "train_base", "train_naive", "run_method", "rmse_deg", "evaluate",
-           "random_init_rmse"]
+           "random_init_rmse", "array_digest"]
 
 #: The settings counted in samples, which stand for durations: at 30 Hz a 128-sample sequence is
 #: 4.3 s (about one pulse of the programme), 1600 samples 53 s, 200 samples one 6.7 s cycle.
@@ -264,22 +266,41 @@ class SharedModels:
     """The models trained on task 0 once per trial: ``base()`` and ``naive()``, on first use.
 
     ``losses[name]`` and ``seconds[name]`` hold each one's training log and time.
+
+    ``store``: a mapping that the jobs of one grid share (a dict in one
+    process, a ``multiprocessing.Manager`` dict across a local pool of
+    them), and ``store_key`` this trial's key in it, unique within the
+    grid. A trial whose methods are split over several jobs then trains its
+    base and naive models in the first job that needs them, and the other
+    jobs load them (pickled: the same bits, the same training log and
+    seconds). A model not stored yet is trained here, as without a store, so
+    two jobs that need it at once both train it: that costs time, never a
+    number. :meth:`memo_across_trials` shares work no seed enters with every
+    trial of the grid.
     """
 
     def __init__(self, tasks: list[Task], config: TrainingConfig, seeds: TrialSeeds,
-                 base: DriftNet | None = None):
+                 base: DriftNet | None = None, store=None, store_key=None):
         self.tasks, self.config, self.seeds = tasks, config, seeds
         self._models = {} if base is None else {"base": base}
         self.losses = {"base": []}
         self.seconds = {"base": 0.0}
+        self.store, self.store_key = store, store_key
 
     def _get(self, name, trainer):
         if name not in self._models:
+            key = ("model", self.store_key, name)
+            saved = self.store.get(key) if self.store is not None and self.store_key is not None else None
+            if saved is not None:
+                self._models[name], self.losses[name], self.seconds[name] = pickle.loads(saved)
+                return self._models[name]
             start = time.perf_counter()
             self.losses[name] = []
             self._models[name] = trainer(self.tasks[0], self.config, self.seeds.torch(name),
                                          self.losses[name])
             self.seconds[name] = time.perf_counter() - start
+            if self.store is not None and self.store_key is not None:
+                self.store[key] = pickle.dumps((self._models[name], self.losses[name], self.seconds[name]))
         return self._models[name]
 
     def base(self) -> DriftNet:
@@ -299,6 +320,32 @@ class SharedModels:
         if key not in self._models:
             self._models[key] = make()
         return self._models[key]
+
+    def memo_across_trials(self, key, make):
+        """``make()`` once per grid for ``key`` (with a ``store``; else every time): work no seed enters.
+
+        E.g. ``ot_map``'s transport of a recording, which depends on the
+        recordings alone, so every trial of a grid would compute the same
+        one. ``key`` must say everything the result depends on (the
+        arrays' :func:`array_digest`, not the arrays). Each call gets its
+        own unpickled copy.
+        """
+        if self.store is None:
+            return make()
+        key = ("across_trials", key)
+        saved = self.store.get(key)
+        if saved is None:
+            saved = pickle.dumps(make())
+            self.store[key] = saved
+        return pickle.loads(saved)
+
+
+def array_digest(values) -> str:
+    """SHA-256 of an array's dtype, shape and bytes: a key for :meth:`SharedModels.memo_across_trials`."""
+    values = np.ascontiguousarray(values)
+    digest = hashlib.sha256(f"{values.dtype.str}{values.shape}".encode())
+    digest.update(values.tobytes())
+    return digest.hexdigest()
 
 
 def run_method(method, tasks: list[Task], config: TrainingConfig, seed: int, trial: int = 0,

@@ -250,6 +250,40 @@ def test_a_grids_longest_jobs_start_first_and_its_trials_come_back_in_order(task
     pd.testing.assert_frame_equal(grid.predictions, one.predictions)
 
 
+def test_a_trials_jobs_train_its_models_once_and_a_grids_trials_share_the_ot_transport(tasks, monkeypatch):
+    """With the grid's store: base and naive trained once per trial however it is split, ot_map's
+    transport of a recording once per grid; the same numbers as each job training its own."""
+    from driftlib import benchmark
+    from driftlib.methods import ot_map
+
+    trained, transported = [], []
+    for name in ("train_base", "train_naive"):
+        real = getattr(strategies, name)
+        monkeypatch.setattr(strategies, name, lambda *a, _real=real, _name=name, **k:
+                            trained.append(_name) or _real(*a, **k))
+    real_correct = ot_map.OTMap.correct
+    monkeypatch.setattr(ot_map.OTMap, "correct", lambda self, *a: transported.append(1) or real_correct(self, *a))
+    # driftlib alone in one job (naive), baseline, tl (base) and ot_map (naive) in the other
+    grid = GridConfig(methods=("baseline", "tl", "ot_map", "driftlib"), trials=2, workers=1, training=TINY,
+                      jobs_per_trial=2)
+    stored = run_grid(tasks, grid, progress=lambda m: None)
+    assert sorted(trained) == ["train_base"] * 2 + ["train_naive"] * 2 and len(transported) == len(tasks)
+    trained.clear(), transported.clear()
+    monkeypatch.setattr(benchmark, "execute_trials", lambda jobs, *a: [  # every job on its own: no store
+        benchmark.run_trial(**job, progress=lambda m: None) for job in jobs])
+    alone = run_grid(tasks, grid, progress=lambda m: None)
+    assert sorted(trained) == ["train_base"] * 2 + ["train_naive"] * 4 and len(transported) == 2 * len(tasks)
+    timed = [g.results.metric == "train_seconds" for g in (stored, alone)]
+    pd.testing.assert_frame_equal(stored.results[~timed[0]], alone.results[~timed[1]])
+    pd.testing.assert_frame_equal(stored.predictions, alone.predictions)
+    pd.testing.assert_frame_equal(stored.losses, alone.losses)
+    # A stored model's seconds are its training's, in every job that loads it (driftlib's job and the other).
+    for grid_result, same in ((stored, True), (alone, False)):
+        naive = grid_result.timings[(grid_result.timings.task == 0)
+                                    & grid_result.timings.method.isin(["baseline", "driftlib"])]
+        assert naive.groupby("trial").seconds.nunique().eq(1).all() == same
+
+
 def test_methods_that_share_some_experts_run_in_one_job_on_two_cores_and_apart_on_more():
     from driftlib.benchmark import split_methods
 

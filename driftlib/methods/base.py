@@ -25,7 +25,7 @@ import numpy as np
 
 from ..gate import WassersteinGate
 from ..network import predict
-from ..strategies import MethodResult, TrainingConfig, epoch_logger, evaluate, rmse_deg
+from ..strategies import MethodResult, TrainingConfig, array_digest, epoch_logger, evaluate, rmse_deg
 from ..training import Batches, ReplayBuffer
 
 __all__ = ["Method", "ContinualMethod", "Context", "InputCorrection"]
@@ -179,6 +179,9 @@ class InputCorrection(Method):
     """
 
     seconds_per_task_hint = 0.0  # correcting a recording (ot_map's transport map: 0.6)
+    # Whether correct() reads the naive model. One that does not (ot_map's transport) corrects a
+    # recording the same way in every trial, so a grid computes it once (SharedModels.memo_across_trials).
+    reads_model = True
 
     def labelled_samples_per_session(self, config):
         return 0
@@ -195,6 +198,18 @@ class InputCorrection(Method):
         """The recording's voltage, corrected (same shape)."""
         raise NotImplementedError
 
+    def _corrected(self, correction, naive, voltage_v, reference, shared):
+        """``(the corrected recording, the seconds correcting it took)``, whichever trial computed it."""
+        def make():
+            start = time.perf_counter()
+            corrected = correction.correct(naive, voltage_v, reference)
+            return corrected, time.perf_counter() - start
+
+        if self.reads_model:
+            return make()
+        return shared.memo_across_trials(("corrected", correction, array_digest(voltage_v),
+                                          array_digest(reference)), make)
+
     def run(self, tasks, config, shared, progress):
         naive = shared.naive()
         correction = self.for_config(config)
@@ -202,10 +217,11 @@ class InputCorrection(Method):
         seconds = [shared.seconds["naive"]]  # task 0: the naive model's training
         predictions, errors = [], []
         for j, task in enumerate(tasks):
+            corrected, correct_seconds = self._corrected(correction, naive, task.test_voltage_v, reference, shared)
             start = time.perf_counter()
-            pred = predict(naive, correction.correct(naive, task.test_voltage_v, reference))
+            pred = predict(naive, corrected)
             if j > 0:  # a later task: the time to correct and read its recording
-                seconds.append(time.perf_counter() - start)
+                seconds.append(correct_seconds + time.perf_counter() - start)
             predictions.append(pred)
             errors.append(rmse_deg(pred, task.test_angle_deg))
         progress(f"{self.name}: {len(tasks)} recordings corrected, mean RMSE {np.mean(errors):.2f} deg")

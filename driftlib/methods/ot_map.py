@@ -40,6 +40,7 @@ class OTMap(InputCorrection):
     name, label, color = "ot_map", "OT map (label-free)", "tab:cyan"
     source = "Kim et al. 2020, optimal-transport transfer (POT ot.da.EMDTransport)"
     seconds_per_task_hint = 0.6
+    reads_model = False  # the transport depends on the recordings alone: a grid's trials share it
 
     def __post_init__(self):
         if not isinstance(self.window_samples, int) or self.window_samples < 1:

@@ -332,7 +332,8 @@ class SharedModels:
         """
         if self.store is None:
             return make()
-        key = ("across_trials", key)
+        # The store's process sees only strings and bytes, so it never imports a method's class.
+        key = ("across_trials", hashlib.sha256(pickle.dumps(key)).hexdigest())
         saved = self.store.get(key)
         if saved is None:
             saved = pickle.dumps(make())

@@ -35,7 +35,7 @@ import pandas as pd
 
 from . import metrics
 from .methods import PAPER_METHODS, get_method, resolve
-from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, random_init_rmse
+from .strategies import SharedModels, Task, TrainingConfig, TrialSeeds, random_init_rmse, update_digest
 
 __all__ = ["GridConfig", "GridResult", "GridProgress", "run_trial", "execute_trials", "run_grid", "run_or_load",
            "configure_torch", "stderr_line", "available_cores", "default_jobs_per_trial", "cluster_threads",
@@ -89,9 +89,7 @@ def tasks_sha256(tasks) -> str:
     for task in tasks:
         digest.update(str(task.experiment).encode() + b"\0")
         for values in (task.train_voltage_v, task.train_angle_deg, task.test_voltage_v, task.test_angle_deg):
-            values = np.ascontiguousarray(values)
-            digest.update(f"{values.dtype.str}{values.shape}".encode())
-            digest.update(values.tobytes())
+            update_digest(digest, values)
     return digest.hexdigest()
 
 

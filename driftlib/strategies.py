@@ -45,7 +45,7 @@ from .training import Batches, LossWeights, run_phase
 
 __all__ = ["TrainingConfig", "PAPER_SAMPLE_RATE_HZ", "rescale_sample_counts", "run_config", "Task", "MethodResult",
            "TrialSeeds", "SharedModels", "train_base", "train_naive", "run_method", "rmse_deg", "evaluate",
-           "random_init_rmse", "array_digest"]
+           "random_init_rmse", "array_digest", "update_digest"]
 
 #: The settings counted in samples, which stand for durations: at 30 Hz a 128-sample sequence is
 #: 4.3 s (about one pulse of the programme), 1600 samples 53 s, 200 samples one 6.7 s cycle.
@@ -341,11 +341,17 @@ class SharedModels:
         return pickle.loads(saved)
 
 
+def update_digest(digest, values) -> None:
+    """Feed an array's dtype, shape and bytes to ``digest`` (a ``hashlib`` hash)."""
+    values = np.ascontiguousarray(values)
+    digest.update(f"{values.dtype.str}{values.shape}".encode())
+    digest.update(values.tobytes())
+
+
 def array_digest(values) -> str:
     """SHA-256 of an array's dtype, shape and bytes: a key for :meth:`SharedModels.memo_across_trials`."""
-    values = np.ascontiguousarray(values)
-    digest = hashlib.sha256(f"{values.dtype.str}{values.shape}".encode())
-    digest.update(values.tobytes())
+    digest = hashlib.sha256()
+    update_digest(digest, values)
     return digest.hexdigest()
 
 

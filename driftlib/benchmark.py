@@ -244,25 +244,62 @@ class GridProgress:
     trials report each finished method run (:meth:`method_done`); one line
     is said per run, e.g. ``grid 7/20 runs (63/180 tasks) | trials done
     1/5, running 1 at 3/4 | cl of trial 1 took 40 s | 2.0 min, about 3.7
-    min left``. The estimate assumes the remaining runs take as long as the
-    finished ones did on average.
+    min left``.
+
+    The time left: with ``hints`` (each method's ``seconds_per_task_hint``
+    by name), each method's remaining runs take as long as its finished
+    ones did on average, and a method with none finished yet takes its hint
+    times the tasks, scaled by how the finished methods' seconds compare
+    with their hints; the remaining work over the work done so far, times
+    the time elapsed, so the processes' parallelism is measured, not
+    assumed. The longest jobs start first, so an estimate from the runs'
+    average alone (without ``hints``, or while no run has taken a second)
+    is several times too long at first: after the first 5 % of runs of
+    each grid of a fresh-clone reproduction, the elapsed time plus this
+    estimate came to 2.3-4.6 times the grid's real time, and 0.9-1.1 with
+    the hints (README, "Speed").
     """
 
-    def __init__(self, trials: int, methods: int, tasks: int, say=stderr_line, clock=time.monotonic):
+    def __init__(self, trials: int, methods: int, tasks: int, say=stderr_line, clock=time.monotonic,
+                 hints: dict | None = None):
         self.trials, self.methods, self.tasks = trials, methods, tasks
         self.say, self.clock = say, clock
         self.start = clock()
         self.per_trial = [0] * trials
+        self.hints = dict(hints or {})
+        self.run_seconds: dict = {}  # method -> the seconds of each of its finished runs
 
     @property
     def done(self) -> int:
         return sum(self.per_trial)
 
+    def seconds_left(self, elapsed: float) -> float:
+        """The estimate of the class docstring, from ``elapsed`` seconds since the grid started."""
+        total = self.trials * self.methods
+        by_runs = elapsed / self.done * (total - self.done)
+        done_work = sum(sum(runs) for runs in self.run_seconds.values())
+        if not self.hints or done_work <= 0:
+            return by_runs
+        mean = {m: sum(runs) / len(runs) for m, runs in self.run_seconds.items()}
+        hinted = sum(self.hints.get(m, 0.0) * self.tasks for m in mean)
+        per_hinted_second = sum(mean.values()) / hinted if hinted > 0 else None
+        remaining = 0.0
+        for m, hint in self.hints.items():
+            runs_left = self.trials - len(self.run_seconds.get(m, ()))
+            if m in mean:
+                remaining += runs_left * mean[m]
+            elif per_hinted_second is not None:
+                remaining += runs_left * hint * self.tasks * per_hinted_second
+            else:
+                remaining += runs_left * done_work / self.done
+        return elapsed / done_work * remaining
+
     def method_done(self, trial: int, method: str, seconds: float) -> str:
         self.per_trial[trial] += 1
+        self.run_seconds.setdefault(method, []).append(seconds)
         total = self.trials * self.methods
         elapsed = self.clock() - self.start
-        left = elapsed / self.done * (total - self.done)
+        left = self.seconds_left(elapsed)
         finished = sum(n == self.methods for n in self.per_trial)
         running = ", ".join(f"{t} at {n}/{self.methods}" for t, n in enumerate(self.per_trial) if 0 < n < self.methods)
         trials = f"trials done {finished}/{self.trials}" + (f", running {running}" if running else "")
@@ -505,7 +542,8 @@ def run_grid(tasks: list[Task], grid: GridConfig = GridConfig(), progress=stderr
         f"{plural(min(grid.workers, n_jobs), 'local process', 'es')}"
     progress(f"grid: {plural(grid.trials, 'trial')} of {plural(len(methods), 'method')} as "
              f"{plural(n_jobs, 'job')} on {where}")
-    tracker = GridProgress(grid.trials, len(methods), len(tasks), progress)
+    tracker = GridProgress(grid.trials, len(methods), len(tasks), progress,
+                           hints={m.name: m.seconds_per_task_hint for m in methods})
     parts = run_split_trials(trials, chunks, methods, grid.workers, grid.cluster, tracker)
     cols = {"results": ["method", "trial", "task", "metric", "value"],
             "losses": ["method", "trial", "task", "phase", "epoch", "loss"],

@@ -119,7 +119,8 @@ def run_sweep(config: SweepConfig, progress=stderr_line) -> pd.DataFrame:
              f"({len(config.studies)} studies x {len(config.trainings)} settings x {len(config.seeds)} seeds x "
              f"{config.trials} trials) as {len(trials) * len(chunks)} jobs on "
              f"{config.cluster or f'{config.workers} local processes'}")
-    tracker = GridProgress(len(labels), len(methods), len(all_tasks[0]) if all_tasks else 0, progress)
+    tracker = GridProgress(len(labels), len(methods), len(all_tasks[0]) if all_tasks else 0, progress,
+                           hints={m.name: m.seconds_per_task_hint for m in methods})
     parts = run_split_trials(trials, chunks, methods, config.workers, config.cluster, tracker)
     rows = []
     for (study, training, seed), part in zip(labels, parts):

@@ -65,6 +65,17 @@ def test_settings_and_progress_lines():
     tracker.put((0, "cl", 60.0))
     assert lines[-1].startswith("grid 1/4 runs (3/12 tasks) | trials done 0/2, running 0 at 1/2 | cl of trial 0")
     assert "about 3.0 min left" in lines[-1]
+    # With the methods' hints: a method not run yet is expected to take its hint's share of the time.
+    # "a" took 30 s for a hint of 1 s per task: "b", hinted 3 s per task, should take 90 s per run.
+    now[0], lines = 0.0, []
+    tracker = GridProgress(trials=2, methods=2, tasks=3, say=lines.append, clock=lambda: now[0],
+                           hints={"a": 1.0, "b": 3.0})
+    now[0] = 30.0
+    tracker.put((0, "a", 30.0))
+    assert "about 3.5 min left" in lines[-1]  # 30 + 2 x 90 s more; the runs' average says 1.5
+    now[0] = 90.0
+    tracker.put((0, "b", 60.0))
+    assert "about 1.5 min left" in lines[-1]  # a 30 s and a 60 s run to go, as the finished ones took
 
 
 def test_sweep_command_writes_one_table(small_study, tmp_path):

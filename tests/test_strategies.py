@@ -54,6 +54,23 @@ def test_label_free_methods_use_no_labels_of_a_new_session(tasks):
         np.testing.assert_array_equal(clean.rmse_matrix, blind.rmse_matrix)
 
 
+def test_a_correction_that_says_it_does_not_read_the_model_does_not(tasks):
+    """``reads_model = False`` lets a grid's trials share each corrected recording: it must not depend on the model."""
+    from driftlib.methods import InputCorrection
+    from driftlib.network import DriftNet
+
+    free = [m for m in map(get_method, method_names()) if isinstance(m, InputCorrection) and not m.reads_model]
+    assert "ot_map" in {m.name for m in free}
+    one, other = DriftNet.create(0), DriftNet.create(1)
+    for method in free:
+        correction = method.for_config(TINY)
+        voltage = tasks[1].test_voltage_v[:300]
+        reference = correction.reference(one, tasks[0])
+        np.testing.assert_array_equal(reference, correction.reference(other, tasks[0]))
+        np.testing.assert_array_equal(correction.correct(one, voltage, reference),
+                                      correction.correct(other, voltage, reference))
+
+
 def test_trial_seeds_give_every_model_its_own_initialisation():
     seeds = [TrialSeeds(0, t).torch(p) for t in range(5) for p in ("base", "naive", "random_init")]
     assert len(set(seeds)) == len(seeds)

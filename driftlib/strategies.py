@@ -288,19 +288,20 @@ class SharedModels:
         self.store, self.store_key = store, store_key
 
     def _get(self, name, trainer):
-        if name not in self._models:
-            key = ("model", self.store_key, name)
-            saved = self.store.get(key) if self.store is not None and self.store_key is not None else None
-            if saved is not None:
-                self._models[name], self.losses[name], self.seconds[name] = pickle.loads(saved)
-                return self._models[name]
-            start = time.perf_counter()
-            self.losses[name] = []
-            self._models[name] = trainer(self.tasks[0], self.config, self.seeds.torch(name),
-                                         self.losses[name])
-            self.seconds[name] = time.perf_counter() - start
-            if self.store is not None and self.store_key is not None:
-                self.store[key] = pickle.dumps((self._models[name], self.losses[name], self.seconds[name]))
+        if name in self._models:
+            return self._models[name]
+        stored = self.store is not None and self.store_key is not None
+        key = ("model", self.store_key, name)
+        saved = self.store.get(key) if stored else None
+        if saved is not None:
+            self._models[name], self.losses[name], self.seconds[name] = pickle.loads(saved)
+            return self._models[name]
+        start = time.perf_counter()
+        self.losses[name] = []
+        self._models[name] = trainer(self.tasks[0], self.config, self.seeds.torch(name), self.losses[name])
+        self.seconds[name] = time.perf_counter() - start
+        if stored:
+            self.store[key] = pickle.dumps((self._models[name], self.losses[name], self.seconds[name]))
         return self._models[name]
 
     def base(self) -> DriftNet:

@@ -205,7 +205,7 @@ class InputCorrection(Method):
             corrected = correction.correct(naive, voltage_v, reference)
             return corrected, time.perf_counter() - start
 
-        if self.reads_model:
+        if correction.reads_model:
             return make()
         return shared.memo_across_trials(("corrected", correction, array_digest(voltage_v),
                                           array_digest(reference)), make)

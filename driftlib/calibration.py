@@ -468,9 +468,25 @@ def shape_table(recordings: dict[str, pd.DataFrame], base: str | None = None,
 
 def shape_misses(recordings: dict[str, pd.DataFrame], base: str | None = None,
                  sample_rate_hz: float = PAPER_SAMPLE_RATE_HZ) -> list[str]:
-    """Every shape target a study misses, in words (empty when all are met)."""
+    """Every shape target a study misses, in words (empty when all are met).
+
+    A statistic the recordings do not allow (NaN: e.g. both slopes when no
+    pulse passes 50 deg, the widths when no pulse reaches 15 deg, the base's
+    resting angle without a ``base``) is said to be not measurable, not given
+    as a value outside its band.
+
+    Example
+    -------
+    >>> import numpy as np, pandas as pd
+    >>> t = np.arange(1600)
+    >>> flat = pd.DataFrame({"time_s": t / 30, "angle_deg": np.zeros(1600), "voltage_v": np.zeros(1600)})
+    >>> shape_misses({"0": flat})[0]
+    'slope_below_mv_per_deg: not measurable on these recordings (published about 6.3 mV/deg)'
+    """
     table = shape_table(recordings, base, sample_rate_hz)
-    return [f"{r.statistic} = {r.study:.4g}, accepted [{r.accepted_low}, {r.accepted_high}] (published {r.published})"
+    return [f"{r.statistic}: not measurable on these recordings (published {r.published})" if np.isnan(r.study)
+            else f"{r.statistic} = {r.study:.4g}, accepted [{r.accepted_low}, {r.accepted_high}] "
+                 f"(published {r.published})"
             for r in table.itertuples() if not r.met]
 
 

@@ -105,6 +105,16 @@ def test_the_old_saturating_wire_misses_the_slope_target():
     assert any(m.startswith("slope_ratio") for m in calibration.shape_misses(train, meta.base))
 
 
+def test_a_statistic_the_recordings_do_not_allow_is_not_measurable_not_a_miss_by_value():
+    """Pulses that never pass 50 deg have no slope above it: said so, not printed as 'nan, accepted [...]'."""
+    low = {"0": _triangles(heights=(20, 30, 40, 45, 30, 20)), "1": _triangles(heights=(25, 35, 44, 30))}
+    misses = calibration.shape_misses(low, base="0")
+    assert "slope_above_mv_per_deg: not measurable on these recordings (published about 4.3 mV/deg)" in misses
+    assert not any("nan" in m for m in misses), misses
+    # A measured value outside its band is still given with the band (these loops have no width).
+    assert any(m.startswith("width_50 = ") and "accepted [0.4, 0.72]" in m for m in misses), misses
+
+
 def test_shape_table_has_every_target_and_the_published_value():
     meta, train, _ = simulate_study(TwinConfig(), seed=0)
     table = calibration.shape_table(train, meta.base)

@@ -285,7 +285,8 @@ def _live(args) -> int:
             rig.stop()
     rate = summary["inference_khz"]
     print(f"{summary['samples']} samples, {summary['restarts']} board restart(s), "
-          f"{sum('alarm' in e for _, e in summary['events'])} drift alarm(s); inference "
+          f"{sum('alarm' in e for _, e in summary['events'])} drift alarm(s), "
+          f"{summary['samples_beyond_learnt']} sample(s) beyond the learnt voltages; inference "
           f"{rate:.1f} kHz per sample; written to {args.out}" if rate else f"no samples; see {args.out}")
     return 0
 

@@ -387,3 +387,57 @@ def test_a_signature_gate_whose_window_holds_under_two_pulses_says_so_before_the
     assert len(warnings) == 1 and "0.8 pulses" in warnings[0], summary["events"]
     summary, _ = _live(load_model(model_dir), load_study(small_study).test["1"], tmp_path, seconds=2.0)
     assert not any(text.startswith("warning") for _, text in summary["events"]), summary["events"]
+
+
+def _excursions(mask, window):
+    """Runs of True in ``mask`` that start after at least ``window`` Falses (or at the first True)."""
+    count, inside = 0, None
+    for beyond in mask:
+        if not beyond:
+            inside = None if inside is None else inside + 1
+            continue
+        count += inside is None or inside >= window
+        inside = 0
+    return count
+
+
+def test_samples_beyond_the_learnt_voltages_are_marked_and_said_once_per_excursion(small_study, model_dir, tmp_path):
+    """A stream whose pulses overshoot every voltage the model was trained on: each such row is marked,
+    the first of each excursion is an event, and the session report counts them per segment."""
+    model = load_model(model_dir)
+    recording = load_study(small_study).test["2"].copy()
+    recording["voltage_v"] *= 2.0
+    config = LiveConfig()
+    summary, out = _live(model, recording, tmp_path, seconds=len(recording) / 30.0 - 0.5)
+    learnt = np.concatenate([s.train_voltage_v for s, ok in zip(model.sessions, model.learnt) if ok])
+    margin = config.beyond_learnt_margin * (learnt.max() - learnt.min())
+    low, high = learnt.min() - margin, learnt.max() + margin
+    volts = out.voltage_v.to_numpy()
+    clear = (np.abs(volts - low) > 1e-5) & (np.abs(volts - high) > 1e-5)  # the table keeps 6 decimals
+    expected = (volts < low) | (volts > high)
+    assert expected.sum() > 10
+    np.testing.assert_array_equal(out.beyond_learnt.to_numpy()[clear] == 1, expected[clear])
+    assert summary["samples_beyond_learnt"] == out.beyond_learnt.sum()
+    said = [e for _, e in summary["events"] if e.startswith("beyond the learnt voltages")]
+    assert len(said) == _excursions(out.beyond_learnt.to_numpy() == 1, config.signature_window_samples) >= 1
+    assert f"outside the {low:.3f} to {high:.3f} V of the learnt sessions" in said[0]
+    report = session_report(model, out, recording.angle_deg.to_numpy())
+    assert report.samples_beyond_learnt.sum() == out.beyond_learnt.sum()
+    # The same recording unscaled stays within what the model learnt (the test recording of a learnt session).
+    (tmp_path / "again").mkdir()
+    summary, out = _live(model, load_study(small_study).test["2"], tmp_path / "again", seconds=5.0)
+    assert summary["samples_beyond_learnt"] == 0 == out.beyond_learnt.sum()
+
+
+def test_a_routed_model_checks_the_voltages_of_the_expert_that_reads(routed, tmp_path):
+    """For driftlib the range is the reading expert's session's, and it follows the router's swaps."""
+    study, model = routed
+    session = LiveSession(model, reader=None, out=tmp_path / "live.csv", progress=False)
+    for k in (0, len(model.sessions) - 1):
+        session.router.session = k
+        low, high = session._reader_range_v()
+        volts = model.sessions[k].train_voltage_v
+        span = volts.max() - volts.min()
+        assert (low, high) == pytest.approx((volts.min() - 0.05 * span, volts.max() + 0.05 * span))
+    with pytest.raises(ValueError, match="beyond_learnt_margin must be >= 0"):
+        LiveConfig(beyond_learnt_margin=-0.1)

@@ -18,6 +18,9 @@ class LiveConfig:
     adapt : with a camera, collect one session of labelled samples after an
         alarm or a board restart and adapt the model on it in the background.
     max_interp_gap_s : longest camera gap the angle is interpolated across.
+    beyond_learnt_margin : how far past the voltages the reading network was
+        trained on (a fraction of their span) a sample must go to be marked
+        ``beyond_learnt`` (an extrapolated estimate).
     drift_gate : what raises a drift alarm on the unlabelled stream:
         ``"signature"`` (:class:`~driftlib.live.stream_gate.SignatureGate`,
         the default: the window's pulse levels, rest and period against the
@@ -46,8 +49,16 @@ class LiveConfig:
     route_window_samples: int = 600
     route_min_samples: int = 300
     route_patience: int = 3
+    # A sample more than this part of the reading network's training voltage span beyond that span
+    # is marked beyond_learnt: its estimate there is an extrapolation (held-out sessions of the default
+    # study read by another session's expert erred 2-4x more on such samples; README, "The calibrated
+    # finger, live").
+    beyond_learnt_margin: float = 0.05
 
     def __post_init__(self):
+        if not self.beyond_learnt_margin >= 0:
+            raise ValueError(f"LiveConfig.beyond_learnt_margin must be >= 0 (a fraction of the learnt voltage "
+                             f"span), got {self.beyond_learnt_margin!r}")
         if self.drift_gate not in DETECTORS:
             evaluation_only = (" (river's change detectors are for evaluate_stream_gate, not a live session)"
                                if self.drift_gate in CHANGE_DETECTORS else "")

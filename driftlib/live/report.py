@@ -62,7 +62,9 @@ def session_report(model, stream, truth_deg, restarts_at=(), names=None):
     row is compared with the truth of the sample the board sent it as
     (:func:`recording_rows`), so frames the host missed do not shift the
     rest: ``samples_missed`` counts them (samples of the segment up to its
-    last row received that the host never got). ``max_offline_gap_deg`` is
+    last row received that the host never got). ``samples_beyond_learnt``
+    counts the rows whose voltage was beyond what the reading network was
+    trained on (0 for a table written before that column). ``max_offline_gap_deg`` is
     the largest difference between the live estimate and
     :meth:`~driftlib.saved_model.SavedModel.predict` on the same voltages
     (for a routed model, :func:`replay_stream` with the default
@@ -84,6 +86,7 @@ def session_report(model, stream, truth_deg, restarts_at=(), names=None):
     estimate = stream["angle_deg_estimate"].to_numpy()
     truth = truth_deg[rows]
     events = stream["event"].fillna("").astype(str)
+    beyond = stream["beyond_learnt"].fillna(0).to_numpy(int) if "beyond_learnt" in stream else np.zeros(n, int)
     out = []
     for k, (a, b) in enumerate(zip(edges, edges[1:])):
         out.append({"segment": names[k] if names else k, "samples": b - a,
@@ -91,5 +94,6 @@ def session_report(model, stream, truth_deg, restarts_at=(), names=None):
                     "rmse_deg": rmse_deg(estimate[a:b], truth[a:b]),
                     "drift_alarms": int(events.iloc[a:b].str.contains("drift alarm").sum()),
                     "board_restarts": int(events.iloc[a:b].str.contains("restarted").sum()),
+                    "samples_beyond_learnt": int(beyond[a:b].sum()),
                     "max_offline_gap_deg": float(np.max(np.abs(estimate[a:b] - offline[a:b])))})
     return pd.DataFrame(out)

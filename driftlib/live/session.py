@@ -4,7 +4,11 @@
 streaming estimator, the stream gate and, for a routed model, the router:
 each frame becomes one row of the output file (time, voltage, pressure,
 estimate, the camera's angle when there is one, the gate's distance, any
-event); a board restart is reported as such. With a camera, after an alarm
+event); a board restart is reported as such. A sample beyond the voltages
+the reading network was trained on (for a routed model: its expert's
+session; else every learnt session) is marked ``beyond_learnt``, and the
+first of each excursion is an event: the estimate there is an
+extrapolation, which the network may do badly. With a camera, after an alarm
 or a restart it collects one session of labelled samples and adapts a copy
 of the model in a background thread, then swaps the new weights in without
 stopping the stream (the LSTM's state carries on). A swap of expert by the
@@ -33,9 +37,10 @@ __all__ = ["COLUMNS", "LiveSession", "run_live"]
 #: The live table's columns. ``board_sample`` is the frame's sequence number, the
 #: board's own count of its samples (it starts again at 1 after a reboot), so a
 #: row can be matched to what the board measured even where the host missed
-#: frames (before it opened the port, while the board rebooted).
+#: frames (before it opened the port, while the board rebooted). ``beyond_learnt``
+#: is 1 where the voltage is outside what the reading network was trained on.
 COLUMNS = ("time_s", "board_sample", "voltage_v", "pressure_bar", "angle_deg_estimate", "angle_deg_camera",
-           "gate_distance_v", "event")
+           "gate_distance_v", "beyond_learnt", "event")
 
 
 class LiveSession:
@@ -83,6 +88,9 @@ class LiveSession:
                              "(a board reboot is still reported)")
         self.samples = 0
         self.step_seconds = 0.0
+        self.samples_beyond_learnt = 0
+        self._inside_since_beyond: int | None = None  # samples inside the learnt range since the last beyond
+        self._learnt_range_v = self._reader_range_v()
         self._collect: list | None = None       # (voltage, angle) of the session being collected
         self._thread: threading.Thread | None = None
         self._adapted = None                     # a model adapted in the background, to swap in
@@ -92,6 +100,39 @@ class LiveSession:
         """The training voltages of the sessions the model learnt (what it knows, when none are flagged)."""
         learnt = [s.train_voltage_v for s, ok in zip(self.model.sessions, self.model.learnt) if ok]
         return learnt or self.model.known_signals()
+
+    def _reader_range_v(self) -> tuple[float, float]:
+        """The voltages the network reading the stream was trained on, widened by the margin: (low, high)."""
+        if self.router is not None:
+            signals = [self.model.sessions[self.router.session].train_voltage_v]
+        else:
+            signals = self._learnt_signals()
+        volts = np.concatenate([np.asarray(s, float).reshape(-1) for s in signals])
+        low, high = float(volts.min()), float(volts.max())
+        margin = self.config.beyond_learnt_margin * (high - low)
+        return low - margin, high + margin
+
+    def _beyond_learnt(self, t, volts) -> tuple[bool, str]:
+        """Whether ``volts`` is beyond the reading network's range; an event for the first of an excursion.
+
+        An excursion ends after a gate window (``signature_window_samples``)
+        inside the range, so a stream whose every pulse overshoots says so
+        once, not at every pulse.
+        """
+        low, high = self._learnt_range_v
+        if low <= volts <= high:
+            if self._inside_since_beyond is not None:
+                self._inside_since_beyond += 1
+            return False, ""
+        self.samples_beyond_learnt += 1
+        new = self._inside_since_beyond is None or self._inside_since_beyond >= self.config.signature_window_samples
+        self._inside_since_beyond = 0
+        if not new:
+            return True, ""
+        reader = "the reading expert's session" if self.router is not None else "the learnt sessions"
+        return True, self._event(t, f"beyond the learnt voltages: {volts:.3f} V is outside the {low:.3f} to "
+                                    f"{high:.3f} V of {reader} (margin included) so the estimate "
+                                    "extrapolates")
 
     def _gate_references(self) -> list:
         """What the gate compares the stream with.
@@ -158,6 +199,7 @@ class LiveSession:
         self.estimator.load(candidate.net)
         self.router = StreamRouter.for_model(candidate, self.config, self.router)
         self._calibrate_gate()
+        self._learnt_range_v = self._reader_range_v()
         return self._event(t, f"adapted in {seconds:.1f} s; estimates use the new weights from here on")
 
     def _route(self, t, volts) -> str:
@@ -165,6 +207,7 @@ class LiveSession:
         if self.router is None or not self.router.update(volts):
             return ""
         self.router.warm(self.estimator)
+        self._learnt_range_v = self._reader_range_v()
         name = self.model.sessions[self.router.session].experiment
         return self._event(t, f"routed: the expert of session {name!r} reads the stream from here on")
 
@@ -215,6 +258,7 @@ class LiveSession:
                     print(f"\n{self.samples} samples in {self.out} ({ended})", file=sys.stderr, flush=True)
                 self.summary = {"samples": self.samples, "seconds": t, "ended": ended, "events": self.events,
                                 "restarts": len(clock.restarts), "dropped_samples": self.reader.stats.dropped_samples,
+                                "samples_beyond_learnt": self.samples_beyond_learnt,
                                 "inference_khz": self.samples / self.step_seconds / 1e3 if self.step_seconds else None}
         if self._thread is not None:
             self._thread.join()
@@ -230,6 +274,7 @@ class LiveSession:
             event = self._event(t, "the board restarted (the rig was restarted?)")
             if self.router is not None:
                 self.router.restart()
+            self._inside_since_beyond = None  # a new session: its first excursion is said again
             event = self._start_collecting(t, "restart") or event
         angle_cam = self._camera_angle(self._read_camera_until(t), t)
         volts = (f.a0 - cfg.zero_counts) * self._lsb
@@ -239,6 +284,8 @@ class LiveSession:
         self.step_seconds += time.perf_counter() - start
         self.samples += 1
         event = self._route(t, volts) or event
+        beyond, said = self._beyond_learnt(t, volts - offset)  # what the reading network sees
+        event = event or said  # a restart's or a route's event keeps the row (every event is in .events)
         distance = self.gate.update(volts)
         if distance is not None and self.gate.alarm and self.gate.above == self.gate.patience:
             event = self._event(t, f"drift alarm ({cfg.drift_gate} gate): the signal is {distance:.4f} V from "
@@ -253,7 +300,7 @@ class LiveSession:
         event = self._swap_if_ready(t) or event
         fh.write(f"{t:.6f},{f.seq},{volts:.6f},{f.a1 * self._lsb / cfg.pressure_v_per_bar:.5f},"
                  f"{angle:.4f},{angle_cam:.4f},"
-                 f"{'' if distance is None else f'{distance:.6f}'},{event}\n")
+                 f"{'' if distance is None else f'{distance:.6f}'},{int(beyond)},{event}\n")
         return angle
 
     def _read_camera_until(self, t: float) -> deque:

@@ -376,9 +376,10 @@ def execute_trials(jobs: list[dict], workers: int | None = None, cluster: str | 
     on that cluster's workers, which must have driftlib installed. Every
     trial is seeded by its seed and number alone, so where it ran does not
     change its numbers. The jobs share a store (a dict here, a
-    ``multiprocessing.Manager`` dict across the local pool; none on a
-    cluster), so a trial's base and naive models are trained once however
-    many jobs it is split into, and work no seed enters once per grid
+    ``multiprocessing.Manager`` dict across the local pool, the scheduler's
+    metadata on a cluster: :class:`~driftlib.cluster_store.ClusterStore`),
+    so a trial's base and naive models are trained once however many jobs
+    it is split into, and work no seed enters once per grid
     (:class:`~driftlib.strategies.SharedModels`). ``tracker`` hears of each method run as it ends
     (on a cluster: of a trial's runs as the trial ends). ``workers`` None:
     :func:`available_cores`.
@@ -387,17 +388,23 @@ def execute_trials(jobs: list[dict], workers: int | None = None, cluster: str | 
     if cluster:
         from distributed import Client, as_completed
 
+        from .cluster_store import ClusterStore
+
+        store = ClusterStore()
         with Client(cluster, timeout="10s") as client:
-            futures = client.map(_run_trial_quietly, jobs, pure=False)
-            index = {f.key: i for i, f in enumerate(futures)}
-            parts = [None] * len(jobs)
-            for future in as_completed(futures):
-                i = index[future.key]
-                parts[i] = future.result()
-                if tracker is not None:
-                    for method, seconds in _method_seconds(parts[i]).items():
-                        key = jobs[i].get("progress_key")
-                        tracker.method_done(jobs[i]["trial"] if key is None else key, method, seconds)
+            try:
+                futures = client.map(_run_trial_quietly, [{**job, "store": store} for job in jobs], pure=False)
+                index = {f.key: i for i, f in enumerate(futures)}
+                parts = [None] * len(jobs)
+                for future in as_completed(futures):
+                    i = index[future.key]
+                    parts[i] = future.result()
+                    if tracker is not None:
+                        for method, seconds in _method_seconds(parts[i]).items():
+                            key = jobs[i].get("progress_key")
+                            tracker.method_done(jobs[i]["trial"] if key is None else key, method, seconds)
+            finally:
+                store.clear(client)
             return parts
     if workers > 1 and len(jobs) > 1:
         with multiprocessing.Manager() as manager, \

@@ -30,6 +30,7 @@ True
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import pickle
@@ -269,13 +270,15 @@ class SharedModels:
 
     ``store``: a mapping that the jobs of one grid share (a dict in one
     process, a ``multiprocessing.Manager`` dict across a local pool of
-    them), and ``store_key`` this trial's key in it, unique within the
+    them, a :class:`~driftlib.cluster_store.ClusterStore` on a Dask
+    cluster), and ``store_key`` this trial's key in it, unique within the
     grid. A trial whose methods are split over several jobs then trains its
     base and naive models in the first job that needs them, and the other
     jobs load them (pickled: the same bits, the same training log and
     seconds). A model not stored yet is trained here, as without a store, so
-    two jobs that need it at once both train it: that costs time, never a
-    number. :meth:`memo_across_trials` shares work no seed enters with every
+    two jobs of a local pool that need it at once both train it: that costs
+    time, never a number. A store with a ``lock(key)`` (the cluster's, whose
+    jobs start together) makes the second wait for the first instead. :meth:`memo_across_trials` shares work no seed enters with every
     trial of the grid.
     """
 
@@ -287,21 +290,27 @@ class SharedModels:
         self.seconds = {"base": 0.0}
         self.store, self.store_key = store, store_key
 
+    def _locked(self, key):
+        """The store's lock for ``key`` where it has one (a cluster's), else nothing to wait for."""
+        lock = getattr(self.store, "lock", None)
+        return lock(key) if lock is not None else contextlib.nullcontext()
+
     def _get(self, name, trainer):
         if name in self._models:
             return self._models[name]
         stored = self.store is not None and self.store_key is not None
         key = ("model", self.store_key, name)
-        saved = self.store.get(key) if stored else None
-        if saved is not None:
-            self._models[name], self.losses[name], self.seconds[name] = pickle.loads(saved)
-            return self._models[name]
-        start = time.perf_counter()
-        self.losses[name] = []
-        self._models[name] = trainer(self.tasks[0], self.config, self.seeds.torch(name), self.losses[name])
-        self.seconds[name] = time.perf_counter() - start
-        if stored:
-            self.store[key] = pickle.dumps((self._models[name], self.losses[name], self.seconds[name]))
+        with self._locked(key) if stored else contextlib.nullcontext():
+            saved = self.store.get(key) if stored else None
+            if saved is not None:
+                self._models[name], self.losses[name], self.seconds[name] = pickle.loads(saved)
+                return self._models[name]
+            start = time.perf_counter()
+            self.losses[name] = []
+            self._models[name] = trainer(self.tasks[0], self.config, self.seeds.torch(name), self.losses[name])
+            self.seconds[name] = time.perf_counter() - start
+            if stored:
+                self.store[key] = pickle.dumps((self._models[name], self.losses[name], self.seconds[name]))
         return self._models[name]
 
     def base(self) -> DriftNet:
@@ -335,10 +344,11 @@ class SharedModels:
             return make()
         # The store's process sees only strings and bytes, so it never imports a method's class.
         key = ("across_trials", hashlib.sha256(pickle.dumps(key)).hexdigest())
-        saved = self.store.get(key)
-        if saved is None:
-            saved = pickle.dumps(make())
-            self.store[key] = saved
+        with self._locked(key):
+            saved = self.store.get(key)
+            if saved is None:
+                saved = pickle.dumps(make())
+                self.store[key] = saved
         return pickle.loads(saved)
 
 

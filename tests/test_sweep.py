@@ -132,3 +132,26 @@ def test_write_summary_pools_the_studies_once_per_setting(tmp_path):
     assert list(pd.read_csv(tmp_path / "sweep_paired.csv").study) == [*grids(table), *pooled.study]
     assert write_summary(table[table.method == "cl"], tmp_path / "no_reference") is None
     assert (tmp_path / "no_reference" / "sweep_comparison.md").is_file()
+
+
+def test_a_grid_on_a_cluster_shares_its_trials_models_through_the_scheduler(small_study):
+    """On a Dask cluster the jobs of a trial train its naive and base models once (the others wait and
+    load them: the same seconds in every job), the numbers equal one process's, and the grid's entries
+    leave the scheduler with it."""
+    distributed = pytest.importorskip("distributed")
+    tasks = Task.from_study(load_study(small_study))
+    grid = dict(methods=("baseline", "tl", "ot_map", "driftlib"), trials=2, training=TrainingConfig().smoke(),
+                jobs_per_trial=2)
+    local = run_grid(tasks, GridConfig(workers=1, **grid), progress=lambda line: None)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+                                  processes=True) as cluster:
+        remote = run_grid(tasks, GridConfig(cluster=cluster.scheduler_address, **grid), progress=lambda line: None)
+        with distributed.Client(cluster.scheduler_address) as client:
+            left = client.get_metadata(["driftlib"], default={})
+    timed = local.results.metric == "train_seconds"
+    pd.testing.assert_frame_equal(local.results[~timed], remote.results[~timed])
+    pd.testing.assert_frame_equal(local.predictions, remote.predictions)
+    # baseline and driftlib run in different jobs of a trial; both read the one naive model's seconds.
+    naive = remote.timings[(remote.timings.task == 0) & remote.timings.method.isin(["baseline", "driftlib"])]
+    assert naive.groupby("trial").seconds.nunique().eq(1).all(), naive
+    assert left and all(entries is None for entries in left.values()), left

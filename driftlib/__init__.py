@@ -36,7 +36,8 @@ Methods
 
 Evaluation
   - :mod:`driftlib.metrics` - BWT, FWT, forgetting, R² for RMSE
-  - :mod:`driftlib.benchmark` - trials of every method into one tidy table (local processes or Dask)
+  - :mod:`driftlib.benchmark` - trials of every method into one tidy table (local processes or Dask);
+    :mod:`driftlib.cluster_store` - what a grid's jobs share on a Dask cluster
   - :mod:`driftlib.sweep` - a grid over studies x training settings x seeds
   - :mod:`driftlib.comparison` - every method on several studies, one table
   - :mod:`driftlib.significance` - paired tests over sessions: is one method's lower error more than chance?

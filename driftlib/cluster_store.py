@@ -59,7 +59,8 @@ class ClusterStore:
 
         A ``distributed.Lock`` is a lease the holder keeps renewing; should
         it lapse (a stalled worker), a second job trains the model too,
-        which costs time, never a number.
+        which costs time, never a number. The scheduler keeps each lock's
+        name after the grid (a few dozen small entries per grid).
         """
         from distributed import Lock
 

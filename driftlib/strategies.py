@@ -278,8 +278,9 @@ class SharedModels:
     seconds). A model not stored yet is trained here, as without a store, so
     two jobs of a local pool that need it at once both train it: that costs
     time, never a number. A store with a ``lock(key)`` (the cluster's, whose
-    jobs start together) makes the second wait for the first instead. :meth:`memo_across_trials` shares work no seed enters with every
-    trial of the grid.
+    jobs start together) makes the second wait for the first instead.
+    :meth:`memo_across_trials` shares work no seed enters with every trial
+    of the grid.
     """
 
     def __init__(self, tasks: list[Task], config: TrainingConfig, seeds: TrialSeeds,
@@ -295,22 +296,26 @@ class SharedModels:
         lock = getattr(self.store, "lock", None)
         return lock(key) if lock is not None else contextlib.nullcontext()
 
+    def _train(self, name, trainer):
+        start = time.perf_counter()
+        self.losses[name] = []
+        self._models[name] = trainer(self.tasks[0], self.config, self.seeds.torch(name), self.losses[name])
+        self.seconds[name] = time.perf_counter() - start
+
     def _get(self, name, trainer):
         if name in self._models:
             return self._models[name]
-        stored = self.store is not None and self.store_key is not None
+        if self.store is None or self.store_key is None:
+            self._train(name, trainer)
+            return self._models[name]
         key = ("model", self.store_key, name)
-        with self._locked(key) if stored else contextlib.nullcontext():
-            saved = self.store.get(key) if stored else None
-            if saved is not None:
-                self._models[name], self.losses[name], self.seconds[name] = pickle.loads(saved)
-                return self._models[name]
-            start = time.perf_counter()
-            self.losses[name] = []
-            self._models[name] = trainer(self.tasks[0], self.config, self.seeds.torch(name), self.losses[name])
-            self.seconds[name] = time.perf_counter() - start
-            if stored:
+        with self._locked(key):
+            saved = self.store.get(key)
+            if saved is None:
+                self._train(name, trainer)
                 self.store[key] = pickle.dumps((self._models[name], self.losses[name], self.seconds[name]))
+            else:
+                self._models[name], self.losses[name], self.seconds[name] = pickle.loads(saved)
         return self._models[name]
 
     def base(self) -> DriftNet:

@@ -41,6 +41,7 @@ Evaluation
   - :mod:`driftlib.sweep` - a grid over studies x training settings x seeds
   - :mod:`driftlib.comparison` - every method on several studies, one table
   - :mod:`driftlib.significance` - paired tests over sessions: is one method's lower error more than chance?
+  - :mod:`driftlib.held_out_sessions` - each session held out in turn: how a model reads a session it never learnt
   - :mod:`driftlib.tables` - Table I and the other tables; :mod:`driftlib.result_plots` - their figures
   - :mod:`driftlib.bench` - the speed benchmark
   - :mod:`driftlib.reproduce` - runs the numbered notebooks headless

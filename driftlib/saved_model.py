@@ -119,6 +119,12 @@ class SavedModel:
             return method.reader_saved(self, voltage_v, partial)
         return self.net, np.zeros(self.input_channels), None
 
+    def signature_distances(self, voltage_v) -> dict:
+        """A routed method's session index -> signature distance of ``voltage_v`` to it; ``{}`` for other methods."""
+        method = self._method()
+        return method.signature_distances_saved(self, voltage_v) if hasattr(method, "signature_distances_saved") \
+            else {}
+
     def predict(self, voltage_v) -> np.ndarray:
         """Angle (deg) of a whole recording, evaluated as one sequence from a zero state."""
         if not self.routes:

@@ -40,7 +40,7 @@ import numpy as np
 import pandas as pd
 
 from ..network import predict
-from ..signature import SignatureConfig, route, signature
+from ..signature import SignatureConfig, distance, route, signature
 from ..strategies import MethodResult, epoch_logger, rmse_deg
 from ..training import Batches, LossWeights, run_phase
 from .base import Method
@@ -261,6 +261,17 @@ class RoutedExperts(Method):
         sig_config = self._signatures_at(model.sample_rate_hz)  # as LiveSession takes its windows
         known = {k: signature(model.sessions[k].train_voltage_v, sig_config) for k in experts}
         return route(signature(voltage_v, sig_config), known, sig_config, partial)
+
+    def signature_distances_saved(self, model, voltage_v) -> dict:
+        """Session index -> distance of ``voltage_v``'s signature to that session's training recording's.
+
+        The distances :meth:`reader_saved` routes a whole recording by (the
+        nearest is the session it reads with, when the method routes).
+        """
+        sig_config = self._signatures_at(model.sample_rate_hz)
+        sig = signature(voltage_v, sig_config)
+        return {k: distance(sig, signature(model.sessions[k].train_voltage_v, sig_config), sig_config)
+                for k in model.experts()}
 
     @property
     def can_learn_saved(self) -> bool:
